@@ -1,0 +1,143 @@
+"""Zenoh sessions and key names.
+
+Topology: the launcher (or ``sojourn bus``) opens a Zenoh *router* that listens on one loopback
+endpoint; every plugin is a Zenoh *peer* that connects to it and also listens on an ephemeral
+loopback port, so plugins exchange data over direct links instead of through the router
+(measured: about 1.5× lower round-trip latency for small messages). Multicast scouting is
+off, so nothing is discovered or bound beyond loopback unless a launch file asks for it.
+
+Keys: every key lives under the run's namespace. ``resolve_key("rover", "scan")`` is
+``"rover/scan"``; a key with a leading ``/`` is absolute and skips the namespace. Internal keys
+(node tokens, TF statics) use ``@``-chunks, which wildcards such as ``rover/**`` never match,
+so tools and recorders do not see them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import socket
+import time
+from typing import Any, Literal
+
+import zenoh
+from pydantic import BaseModel, ConfigDict, Field
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+DEFAULT_NAMESPACE = "sojourn"
+ENV_ENDPOINT = "SOJOURN_BUS"  # where `sojourn run`, `topic`, ... connect when not told
+ENV_NAMESPACE = "SOJOURN_NAMESPACE"
+_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_\-.]*$")
+
+
+class BusError(RuntimeError):
+    """The bus cannot be reached or configured."""
+
+
+class BusConfig(BaseModel):
+    """How a process joins the Zenoh network."""
+
+    model_config = ConfigDict(extra="forbid")
+    mode: Literal["peer", "client", "router"] = Field("router", description="Zenoh mode of the launcher's session")
+    listen: list[str] = Field(default_factory=lambda: [DEFAULT_ENDPOINT],
+                              description="endpoints the launcher listens on; port 0 picks a free port")
+    connect: list[str] = Field(default_factory=list, description="other routers to join (other computers)")
+    zenoh: dict[str, Any] = Field(default_factory=dict,
+                                  description="raw Zenoh config entries by path, e.g. {'transport/link/tls/root_ca_certificate': '...'}")
+
+
+def zenoh_config(mode: str, listen: list[str], connect: list[str], extra: dict[str, Any] | None = None,
+                 connect_timeout_ms: int = 5000) -> zenoh.Config:
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("listen/endpoints", json.dumps(listen))
+    conf.insert_json5("connect/endpoints", json.dumps(connect))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("adminspace/enabled", "true")  # lets the launcher read its bound port
+    if connect and mode != "router":
+        conf.insert_json5("connect/timeout_ms", str(connect_timeout_ms))
+        conf.insert_json5("connect/exit_on_failure", "true")
+    for path, value in (extra or {}).items():
+        conf.insert_json5(path, json.dumps(value))
+    return conf
+
+
+def open_peer(endpoint: str | None = None, extra: dict[str, Any] | None = None) -> zenoh.Session:
+    """A plugin's session: a peer connected to the run's router, with direct links to the other
+    peers. Returns once those links have settled, so that a query made right away (a TF
+    listener catching up, say) reaches every peer that is already up."""
+    session = _open("peer", ["tcp/127.0.0.1:0"], endpoint, extra)
+    t0 = last_change = time.monotonic()
+    count = -1
+    while time.monotonic() - t0 < 2.0 and time.monotonic() - last_change < 0.1:
+        n = len(list(session.info.peers_zid()))
+        if n != count:
+            count, last_change = n, time.monotonic()
+        time.sleep(0.005)
+    return session
+
+
+def open_client(endpoint: str | None = None, extra: dict[str, Any] | None = None) -> zenoh.Session:
+    """A tool's session (topic, node, tf, record, replay): a client of the router, which sees
+    everything the router sees from the first moment, with no peer links to wait for."""
+    return _open("client", [], endpoint, extra)
+
+
+def _open(mode: str, listen: list[str], endpoint: str | None, extra: dict[str, Any] | None) -> zenoh.Session:
+    endpoint = endpoint or os.environ.get(ENV_ENDPOINT, DEFAULT_ENDPOINT)
+    try:
+        return zenoh.open(zenoh_config(mode, listen, [endpoint], extra))
+    except zenoh.ZError as e:
+        raise BusError(f"cannot reach the sojourn bus at {endpoint} ({e}); start one with "
+                       f"`sojourn launch FILE` or `sojourn bus`, or point {ENV_ENDPOINT} at it") from None
+
+
+def open_router(cfg: BusConfig) -> tuple[zenoh.Session, list[str]]:
+    """The launcher's session, and the endpoints it actually listens on (port 0 resolved)."""
+    try:
+        session = zenoh.open(zenoh_config(cfg.mode, cfg.listen, cfg.connect, cfg.zenoh))
+    except zenoh.ZError as e:
+        raise BusError(f"cannot open the bus on {cfg.listen}: {e}") from None
+    return session, bound_endpoints(session) or list(cfg.listen)
+
+
+def bound_endpoints(session: zenoh.Session) -> list[str]:
+    zid = str(session.info.zid())
+    for what in ("router", "peer"):
+        for reply in session.get(f"@/{zid}/{what}", timeout=2.0):
+            if reply.ok is not None:
+                try:
+                    return list(json.loads(reply.ok.payload.to_string()).get("locators", []))
+                except (ValueError, UnicodeDecodeError):
+                    pass
+    return []
+
+
+def resolve_key(namespace: str, key: str) -> str:
+    if key.startswith("/"):
+        resolved = key[1:]
+    else:
+        resolved = f"{namespace}/{key}" if namespace else key
+    try:
+        zenoh.KeyExpr(resolved)
+    except zenoh.ZError as e:
+        raise ValueError(f"invalid key {resolved!r}: {e}") from None
+    return resolved
+
+
+def check_name(name: str, what: str = "name") -> str:
+    if not _NAME.match(name):
+        raise ValueError(f"invalid {what} {name!r}: use letters, digits, '_', '-' and '.'")
+    return name
+
+
+def node_token_key(namespace: str, node: str) -> str:
+    return f"{namespace}/@node/{node}"
+
+
+def free_port() -> int:
+    """A currently free loopback TCP port (for tests that run side by side)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]

@@ -1,0 +1,125 @@
+"""Typed messages: pydantic models with numpy array fields and a stable type name.
+
+A message type is a subclass of :class:`Message` with a ``__type_name__`` such as
+``"sojourn/LaserScan"``. The name, not the Python path, is what travels on the wire and into
+recordings, so a class can move between modules without breaking old data.
+
+Array fields are declared with :func:`Array`; they hold ``numpy.ndarray`` values whose dtype
+and rank are checked on construction and on receipt.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, ClassVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+from pydantic_core import core_schema
+
+_REGISTRY: dict[str, type["Message"]] = {}
+
+
+class ArraySpec:
+    """Validation of one array field: dtype (None = any numeric) and shape (None = any size)."""
+
+    def __init__(self, dtype: str | None, shape: tuple[int | None, ...]):
+        self.dtype = np.dtype(dtype) if dtype is not None else None
+        self.shape = shape
+
+    def validate(self, value: Any) -> np.ndarray:
+        arr = value if isinstance(value, np.ndarray) else np.asarray(value)
+        if self.dtype is not None and arr.dtype != self.dtype:
+            # Lists arrive as float64/int64 and empty lists as float64; accept any cast that
+            # stays within the kind (float64 -> float32) but never float -> int or str -> float.
+            if arr.size and not np.can_cast(arr.dtype, self.dtype, "same_kind"):
+                raise ValueError(f"expected dtype {self.dtype}, got {arr.dtype}")
+            arr = arr.astype(self.dtype)
+        elif self.dtype is None and arr.dtype.kind not in "biuf":
+            raise ValueError(f"expected a numeric array, got dtype {arr.dtype}")
+        if arr.ndim != len(self.shape) or any(
+            want is not None and want != got for want, got in zip(self.shape, arr.shape)
+        ):
+            want = "×".join("N" if d is None else str(d) for d in self.shape)
+            raise ValueError(f"expected shape ({want}), got {arr.shape}")
+        return arr
+
+    def json_schema(self) -> dict[str, Any]:
+        kind = self.dtype.kind if self.dtype is not None else "f"
+        schema: dict[str, Any] = {"type": "integer" if kind in "biu" else "number"}
+        for dim in reversed(self.shape):
+            schema = {"type": "array", "items": schema}
+            if dim is not None:
+                schema["minItems"] = schema["maxItems"] = dim
+        schema["x-dtype"] = str(self.dtype) if self.dtype is not None else "numeric"
+        return schema
+
+    def __get_pydantic_core_schema__(self, source: Any, handler: Any) -> core_schema.CoreSchema:
+        return core_schema.no_info_plain_validator_function(
+            self.validate,
+            serialization=core_schema.plain_serializer_function_ser_schema(
+                lambda a: a.tolist(), when_used="json"
+            ),
+        )
+
+    def __get_pydantic_json_schema__(self, schema: Any, handler: Any) -> dict[str, Any]:
+        return self.json_schema()
+
+
+def Array(dtype: str | None, *shape: int | None) -> Any:
+    """A numpy array field: ``ranges: Array("float32", None)`` is a float32 vector of any length,
+    ``k: Array("float64", 3, 3)`` a 3×3 matrix. ``dtype=None`` admits any numeric dtype."""
+    return Annotated[np.ndarray, ArraySpec(dtype, shape or (None,))]
+
+
+class Message(BaseModel):
+    """Base of every sojourn message type."""
+
+    model_config = ConfigDict(extra="forbid")
+    __type_name__: ClassVar[str] = ""
+
+    @classmethod
+    def __pydantic_init_subclass__(cls, **kwargs: Any) -> None:
+        super().__pydantic_init_subclass__(**kwargs)
+        name = cls.__dict__.get("__type_name__")
+        if not name:
+            raise TypeError(f"{cls.__qualname__} needs a __type_name__ such as 'pkg/{cls.__name__}'")
+        other = _REGISTRY.get(name)
+        if other is not None and (other.__module__, other.__qualname__) != (cls.__module__, cls.__qualname__):
+            raise TypeError(f"message type name {name!r} is taken by {other.__module__}.{other.__qualname__}")
+        _REGISTRY[name] = cls
+
+    def __eq__(self, other: object) -> bool:
+        # BaseModel's __eq__ compares numpy arrays with ==, which is ambiguous; compare by value.
+        if type(other) is not type(self):
+            return NotImplemented
+        return all(_equal(getattr(self, f), getattr(other, f)) for f in type(self).model_fields)
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+def _equal(a: Any, b: Any) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b))
+    return a == b
+
+
+def message_type(name: str) -> type[Message]:
+    """The message class registered under ``name``; raises KeyError naming the known types."""
+    _load_builtin_types()
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise KeyError(f"unknown message type {name!r}; known: {', '.join(sorted(_REGISTRY))}") from None
+
+
+def message_types() -> dict[str, type[Message]]:
+    _load_builtin_types()
+    return dict(sorted(_REGISTRY.items()))
+
+
+def _load_builtin_types() -> None:
+    import sojourn.schemas  # noqa: F401  (registers the standard types on import)

@@ -1,0 +1,130 @@
+"""What a plugin author writes: one class with params, named inputs and outputs, and handlers.
+
+    class ScanMonitor(Plugin):
+        '''Logs the nearest obstacle of each scan.'''           # shown by `sojourn list plugins`
+
+        class Params(BaseModel):
+            warn_below_m: float = Field(0.5, gt=0, description="distance that counts as close")
+
+        inputs = {"scan": Input(LaserScan, queue=1)}            # handler: on_scan(self, msg)
+        outputs = {"nearest": Output(PoseStamped)}
+
+        def on_start(self):
+            self.every(1.0, self.report)
+
+        def on_scan(self, msg: LaserScan):
+            ...
+            self.publish("nearest", pose)
+
+The names of inputs and outputs are also their default keys (relative to the run's namespace);
+a launch file remaps them. Handlers and timers all run on the node's one main thread, so a
+plugin needs no locks. Each plugin runs as its own process (see ``sojourn.core.node``).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Callable, ClassVar
+
+from pydantic import BaseModel, ConfigDict
+
+from sojourn.core.message import Message
+
+if TYPE_CHECKING:
+    from sojourn.core.node import NodeRuntime
+    from sojourn.core.tf import TfListener
+
+
+class NoParams(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+@dataclass(frozen=True)
+class Input:
+    """A typed input. ``queue`` is the keep-last depth: when the handler falls behind, the oldest
+    waiting message is dropped (counted, and logged at most every few seconds)."""
+
+    type: type[Message]
+    key: str | None = None
+    queue: int = 10
+
+    def __post_init__(self) -> None:
+        if self.queue < 1:
+            raise ValueError("an input queue holds at least one message")
+
+
+@dataclass(frozen=True)
+class Output:
+    type: type[Message]
+    key: str | None = None
+
+
+class Plugin:
+    """Base class of every plugin. Subclasses declare ``Params``, ``inputs``, ``outputs`` and
+    implement ``on_<input>(msg)`` for each input, plus optional ``on_start``/``on_stop``."""
+
+    Params: ClassVar[type[BaseModel]] = NoParams
+    inputs: ClassVar[dict[str, Input]] = {}
+    outputs: ClassVar[dict[str, Output]] = {}
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        for name in cls.inputs:
+            if not callable(getattr(cls, f"on_{name}", None)):
+                raise TypeError(f"{cls.__name__} declares input {name!r} but has no on_{name}(self, msg) handler")
+        if cls.Params is not NoParams and cls.Params.model_config.get("extra") != "forbid":
+            # A misspelt param in a launch file must be an error, not silently ignored.
+            cls.Params.model_config["extra"] = "forbid"
+            cls.Params.model_rebuild(force=True)
+
+    def __init__(self, runtime: "NodeRuntime", params: BaseModel):
+        self._rt = runtime
+        self.params = params
+        self.name: str = runtime.name
+        self.namespace: str = runtime.namespace
+        self.log: logging.Logger = runtime.log
+
+    @classmethod
+    def description(cls) -> str:
+        doc = (cls.__doc__ or "").strip()
+        return doc.splitlines()[0] if doc else ""
+
+    # -- hooks -------------------------------------------------------------------------------
+    def on_start(self) -> None:
+        """Called once the node's inputs and outputs are declared, before any message."""
+
+    def on_stop(self) -> None:
+        """Called once on shutdown, after the last handler."""
+
+    # -- services the runtime provides -------------------------------------------------------
+    def now(self) -> int:
+        """Nanoseconds of the run's clock (wall, or sim time from the ``clock`` key)."""
+        return self._rt.clock.now()
+
+    def publish(self, output: str, msg: Message) -> None:
+        self._rt.publish(output, msg)
+
+    def every(self, period_s: float, callback: Callable[[], None]) -> None:
+        """Call ``callback`` every ``period_s`` seconds of the run's clock."""
+        self._rt.add_timer(period_s, callback)
+
+    def subscribe(self, keyexpr: str, handler: Callable[..., None], type: type[Message] | None = None,
+                  queue: int = 100, raw: bool = False) -> None:
+        """Subscribe at run time to a key expression (absolute, e.g. ``self.namespace + "/**"``).
+        ``handler(msg)`` when ``type`` is given, ``handler(msg, key)`` for any registered type,
+        or ``handler(payload_bytes, key, receive_ns)`` with ``raw=True`` (no decoding)."""
+        self._rt.subscribe(keyexpr, handler, type, queue, raw)
+
+    def key(self, name: str) -> str:
+        """The full key an input or output resolved to (after namespace and remaps)."""
+        return self._rt.keys[name]
+
+    @property
+    def tf(self) -> "TfListener":
+        """A TF client with a local buffer: ``self.tf.lookup(target, source, stamp_ns)``."""
+        return self._rt.tf_listener()
+
+    def send_transforms(self, transforms: list, static: bool = False) -> None:
+        """Broadcast TransformStamped messages on ``tf`` (or latched on ``tf_static``)."""
+        self._rt.tf_broadcaster().send(transforms, static=static)
