@@ -80,6 +80,9 @@ class LaunchFile(BaseModel):
     args: dict[str, Any] = Field(default_factory=dict, description="defaults of ${name} substitutions")
     include: list[IncludeSpec] = Field(default_factory=list)
     plugins: list[PluginSpec] = Field(default_factory=list)
+    sigint_timeout_s: float = Field(5.0, ge=0, description="on shutdown, wait this long after SIGINT before SIGTERM")
+    sigterm_timeout_s: float = Field(3.0, ge=0, description="then this long after SIGTERM before SIGKILL")
+    startup_timeout_s: float = Field(30.0, gt=0, description="every plugin must be up within this")
 
     @field_validator("namespace")
     @classmethod
@@ -115,7 +118,7 @@ def _load_yaml(path: Path) -> tuple[Any, dict[Loc, tuple[int, int]]]:
     constructor = yaml.SafeLoader("")
 
     def build(node: yaml.Node, loc: Loc) -> Any:
-        locs[loc] = (node.start_mark.line + 1, node.start_mark.column + 1)
+        locs.setdefault(loc, (node.start_mark.line + 1, node.start_mark.column + 1))
         if isinstance(node, yaml.MappingNode):
             out: dict[Any, Any] = {}
             for key_node, value_node in node.value:
@@ -123,6 +126,8 @@ def _load_yaml(path: Path) -> tuple[Any, dict[Loc, tuple[int, int]]]:
                 if key in out:
                     raise LaunchError(f"{path}:{key_node.start_mark.line + 1}:{key_node.start_mark.column + 1}: "
                                       f"{_fmt(loc + (key,))}: duplicate key")
+                # A field's position is its key's: that is where a misspelt or bad field is.
+                locs[loc + (key,)] = (key_node.start_mark.line + 1, key_node.start_mark.column + 1)
                 out[key] = build(value_node, loc + (key,))
             return out
         if isinstance(node, yaml.SequenceNode):

@@ -58,14 +58,15 @@ class _Child:
 
 
 class Launcher:
-    def __init__(self, launch: Launch, duration_s: float | None = None, startup_timeout_s: float = 30.0,
-                 stop_timeouts_s: tuple[float, float] = (5.0, 3.0), out=None):
+    def __init__(self, launch: Launch, duration_s: float | None = None, out=None):
         self.launch, self.spec = launch, launch.spec
-        self.duration_s, self.startup_timeout_s, self.stop_timeouts_s = duration_s, startup_timeout_s, stop_timeouts_s
+        self.duration_s, self.startup_timeout_s = duration_s, self.spec.startup_timeout_s
+        self.stop_timeouts_s = (self.spec.sigint_timeout_s, self.spec.sigterm_timeout_s)
         self.out = out or sys.stdout
         self._color = self.out.isatty()
         self._print_lock = threading.Lock()
         self._stop_reason: str | None = None
+        self._hard = False
         self.children = [_Child(p) for p in self.spec.plugins]
         self.exit_code = 0
 
@@ -110,7 +111,7 @@ class Launcher:
 
     def _on_signal(self, signum: int, _frame) -> None:
         if self._stop_reason is not None and signum == signal.SIGINT:
-            self.stop_timeouts_s = (0.0, 0.0)  # a second Ctrl-C: stop hard
+            self._hard = True  # a second Ctrl-C: stop without waiting
         self._stop_reason = self._stop_reason or signal.Signals(signum).name
 
     def _start(self, child: _Child) -> None:
@@ -220,7 +221,7 @@ class Launcher:
                 except ProcessLookupError:
                     pass
             deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline and any(c.proc.poll() is None for c in running):
+            while time.monotonic() < deadline and not self._hard and any(c.proc.poll() is None for c in running):
                 time.sleep(0.02)
         for c in self.children:
             if c.proc is None:

@@ -152,7 +152,10 @@ class NodeRuntime:
             raise ValueError("a timer period must be positive")
         period = int(period_s * 1e9)
         self._timer_seq += 1
-        heapq.heappush(self._timers, [self.clock.now() + period, self._timer_seq, period, callback])
+        now = self.clock.now()
+        # Before the first Clock message sim time is unknown: start counting from that message.
+        deadline = -1 if self.clock.is_sim and now == 0 else now + period
+        heapq.heappush(self._timers, [deadline, self._timer_seq, period, callback])
         self._ready.put(_WAKE)
 
     def tf_listener(self):
@@ -242,6 +245,12 @@ class NodeRuntime:
             now = self.clock.now()
             timer = self._timers[0]
             deadline, _, period, callback = timer
+            if deadline < 0:
+                if now == 0:
+                    return None
+                timer[0] = now + period
+                heapq.heapify(self._timers)
+                continue
             if deadline - now > 2 * period:  # sim time jumped back (a replay restarted)
                 timer[0] = now + period
                 heapq.heapify(self._timers)

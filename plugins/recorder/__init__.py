@@ -1,0 +1,64 @@
+"""The recorder plugin: the run's messages into an MCAP file (see ``sojourn.core.recording``)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from pydantic import BaseModel, Field
+
+from sojourn.core import bus, codec
+from sojourn.core.node import LOG_KEY
+from sojourn.core.plugin import Plugin
+from sojourn.core.recording import McapRecorder, StaticCatchUp
+from sojourn.schemas import Log
+
+
+class Recorder(Plugin):
+    """Records the run's messages to an MCAP file that opens in Foxglove and replays with `sojourn replay`."""
+
+    class Params(BaseModel):
+        output: str = Field("recordings/%Y%m%d-%H%M%S.mcap",
+                            description="file to write, strftime patterns expanded; an existing file is replaced")
+        topics: list[str] = Field(default_factory=lambda: ["**"], min_length=1,
+                                  description="key expressions relative to the namespace ('/' prefix: absolute); "
+                                              "overlapping ones record a message twice")
+        flush_period_s: float = Field(1.0, gt=0, description="the file is flushed at least this often; "
+                                                              "a crash loses about this much")
+        queue: int = Field(1000, ge=1, description="receive queue per topic expression; when writing falls "
+                                                   "behind, the oldest messages are dropped (counted)")
+
+    def on_start(self) -> None:
+        path = Path(time.strftime(self.params.output)).expanduser()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if path.exists():
+            self.log.warning("replacing %s", path)
+        keys = [bus.resolve_key(self.namespace, t) for t in self.params.topics]
+        self._log_key = bus.resolve_key(self.namespace, LOG_KEY)
+        self.rec = McapRecorder(path, {"namespace": self.namespace, "node": self.name, "topics": " ".join(keys),
+                                       "started_ns": self.now()}, self.params.flush_period_s)
+        for key in keys:  # wildcards never match `@` chunks, so node tokens and TF services stay out
+            self.subscribe(key, self.on_payload, raw=True, queue=self.params.queue)
+        # Statics sent before we subscribed are asked for now and whenever a node may have started.
+        # (The Plugin API has no session accessor yet, hence the runtime's.)
+        statics = StaticCatchUp(self._rt.session, keys)
+        statics.poll(self.rec, self.now())
+        self.every(2.0, lambda: statics.poll(self.rec, self.now()))
+        self.log.info("recording %s to %s", ", ".join(keys), path)
+
+    def on_payload(self, payload: bytes, key: str, receive_ns: int) -> None:
+        if key == self._log_key and self._is_own_log(payload):
+            return  # our own log records would describe the recording inside itself
+        self.rec.write_payload(key, payload, receive_ns)
+
+    def _is_own_log(self, payload: bytes) -> bool:
+        try:
+            return codec.decode(payload, Log).name == self.name
+        except codec.DecodeError:
+            return False
+
+    def on_stop(self) -> None:
+        rec = getattr(self, "rec", None)
+        if rec is not None:
+            rec.close()
+            self.log.info("wrote %s: %d messages on %d keys", rec.path, rec.count, len(rec.counts))

@@ -1,0 +1,79 @@
+"""Shared fixtures: a real Zenoh router per test on a free loopback port, and helpers that run
+real `sojourn` processes."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import subprocess
+import sys
+import textwrap
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+from sojourn.core import bus
+
+ROOT = Path(__file__).resolve().parents[1]
+TESTS = Path(__file__).resolve().parent
+SOJOURN = [sys.executable, "-m", "sojourn.core.cli"]
+# Subprocesses import the fixture plugins in tests/ as `fixture_plugins:Name`.
+ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(TESTS), os.environ.get("PYTHONPATH")])),
+       "PYTHONUNBUFFERED": "1"}
+
+
+@pytest.fixture
+def namespace() -> str:
+    return f"t{uuid.uuid4().hex[:8]}"
+
+
+@pytest.fixture
+def router():
+    """An in-process router on a free port; yields (session, endpoint)."""
+    session, endpoints = bus.open_router(bus.BusConfig(listen=[f"tcp/127.0.0.1:{bus.free_port()}"]))
+    yield session, endpoints[0]
+    session.close()
+
+
+@pytest.fixture
+def peer(router):
+    s = bus.open_peer(router[1])
+    yield s
+    s.close()
+
+
+def write_launch(tmp_path: Path, body: str, name: str = "launch.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(body).lstrip())
+    return path
+
+
+def sojourn(*args: str, timeout: float = 60, **kw) -> subprocess.CompletedProcess:
+    """Run the CLI to completion; stdout and stderr merged into .stdout."""
+    return subprocess.run([*SOJOURN, *args], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                          text=True, timeout=timeout, **kw)
+
+
+def start(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([*SOJOURN, *args], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+
+
+def wait_for(predicate, timeout: float = 10.0, interval: float = 0.02, what: str = "condition"):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(interval)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+_ports = itertools.count()
+
+
+@pytest.fixture
+def port() -> int:
+    return bus.free_port()

@@ -1,0 +1,90 @@
+"""Small plugins the tests launch as real processes (`plugin: fixture_plugins:Name`)."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+from pydantic import BaseModel, Field
+
+from sojourn.core.plugin import Input, Output, Plugin
+from sojourn.schemas import Header, LaserScan, Log, PoseStamped
+
+
+class Relay(Plugin):
+    """Republishes each scan on `out` and counts them."""
+
+    inputs = {"scan": Input(LaserScan, queue=100)}
+    outputs = {"out": Output(LaserScan)}
+
+    def on_scan(self, msg: LaserScan) -> None:
+        self.publish("out", msg)
+
+
+class SlowSink(Plugin):
+    """Takes `delay_s` per message: its keep-last queue must drop the oldest."""
+
+    class Params(BaseModel):
+        delay_s: float = 0.05
+        queue: int = 2
+
+    inputs = {"scan": Input(LaserScan, queue=2)}
+
+    def on_scan(self, msg: LaserScan) -> None:
+        time.sleep(self.params.delay_s)
+
+
+class Crasher(Plugin):
+    """Exits with `code` (or raises, with code -1) after `after_s` seconds."""
+
+    class Params(BaseModel):
+        after_s: float = 0.3
+        code: int = 3
+
+    def on_start(self) -> None:
+        self.t0 = time.monotonic()
+        self.every(0.05, self.check)
+
+    def check(self) -> None:
+        if time.monotonic() - self.t0 >= self.params.after_s:
+            if self.params.code < 0:
+                raise RuntimeError("deliberate crash")
+            sys.stdout.flush()
+            os._exit(self.params.code)
+
+
+class Ticker(Plugin):
+    """Publishes a PoseStamped stamped with the run's clock every `period_s`."""
+
+    class Params(BaseModel):
+        period_s: float = Field(0.1, gt=0)
+
+    outputs = {"tick": Output(PoseStamped)}
+
+    def on_start(self) -> None:
+        self.every(self.params.period_s, lambda: self.publish("tick", PoseStamped(header=Header(stamp=self.now()))))
+
+
+class Stubborn(Plugin):
+    """Ignores SIGINT and SIGTERM: the launcher has to escalate to SIGKILL."""
+
+    def on_start(self) -> None:
+        import signal
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+class Logger(Plugin):
+    """Logs one info line per period (its records also go to the `log` key)."""
+
+    def on_start(self) -> None:
+        self.n = 0
+        self.every(0.1, self.tick)
+
+    def tick(self) -> None:
+        self.n += 1
+        self.log.info("tick %d", self.n)
+
+
+__all__ = ["Crasher", "Logger", "Relay", "SlowSink", "Stubborn", "Ticker", "Log"]

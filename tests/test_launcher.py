@@ -1,0 +1,313 @@
+"""Real processes over real Zenoh: a graph launched from YAML, faults, shutdown, no orphans."""
+
+from __future__ import annotations
+
+import json
+import signal
+import threading
+import time
+
+import numpy as np
+import psutil
+import pytest
+import zenoh
+
+from conftest import ENV, sojourn, start, wait_for, write_launch
+from sojourn.core import bus, codec
+from sojourn.core.tf import TfListener
+from sojourn.schemas import Clock, Image, LaserScan, PoseStamped
+
+GRAPH = """
+name: graph
+namespace: {ns}
+bus: {{listen: [tcp/127.0.0.1:{port}]}}
+sigint_timeout_s: 3
+plugins:
+  - {{name: tf, plugin: tf}}
+  - name: scanner
+    plugin: synthetic_scan
+    params: {{rate_hz: 20, beams: 180, seed: 3}}
+  - name: monitor
+    plugin: scan_monitor
+  - name: relay
+    plugin: fixture_plugins:Relay
+    remap: {{out: relayed/scan}}
+"""
+
+
+def node_info(session: zenoh.Session, ns: str, name: str) -> dict:
+    for r in session.get(bus.node_token_key(ns, name), timeout=2.0):
+        if r.ok is not None:
+            return json.loads(r.ok.payload.to_string())
+    raise AssertionError(f"node {name} did not answer")
+
+
+class Collector:
+    """Subscribes to a key and keeps the decoded messages."""
+
+    def __init__(self, session: zenoh.Session, key: str, msg_type):
+        self.items: list = []
+        self.lock = threading.Lock()
+        self.sub = session.declare_subscriber(key, lambda s: self._add(codec.decode(s.payload.to_bytes(), msg_type)))
+
+    def _add(self, msg) -> None:
+        with self.lock:
+            self.items.append(msg)
+
+    def __len__(self) -> int:
+        with self.lock:
+            return len(self.items)
+
+
+def stop_launcher(proc, sig=signal.SIGINT, timeout=20) -> str:
+    proc.send_signal(sig)
+    out, _ = proc.communicate(timeout=timeout)
+    return out
+
+
+def descendants(proc) -> list[psutil.Process]:
+    return psutil.Process(proc.pid).children(recursive=True)
+
+
+@pytest.fixture
+def graph(tmp_path, namespace, port):
+    f = write_launch(tmp_path, GRAPH.format(ns=namespace, port=port))
+    proc = start("launch", str(f))
+    endpoint = f"tcp/127.0.0.1:{port}"
+    session = wait_for(lambda: _try_open(endpoint), timeout=15, what="the launcher's bus")
+    wait_for(lambda: len(_alive(session, namespace)) == 4, timeout=20, what="four nodes up")
+    yield proc, session, namespace, endpoint
+    session.close()
+    if proc.poll() is None:
+        proc.kill()
+        proc.communicate()
+
+
+def _try_open(endpoint):
+    try:
+        return bus.open_peer(endpoint)
+    except bus.BusError:
+        return None
+
+
+def _alive(session, ns) -> set[str]:
+    return {str(r.ok.key_expr).rsplit("/", 1)[1] for r in session.liveliness().get(f"{ns}/@node/*", timeout=1.0) if r.ok}
+
+
+def test_graph_from_yaml_messages_tf_tools_and_clean_stop(graph):
+    proc, session, ns, endpoint = graph
+    relayed = Collector(session, f"{ns}/relayed/scan", LaserScan)
+    nearest = Collector(session, f"{ns}/nearest", PoseStamped)
+    wait_for(lambda: len(relayed) >= 5 and len(nearest) >= 5, timeout=10, what="relayed scans and nearest points")
+    scan = relayed.items[-1]
+    assert isinstance(scan, LaserScan) and scan.ranges.dtype == np.float32 and len(scan.ranges) == 180
+    assert scan.header.frame_id == "laser"
+    # The nearest point lies inside the 10 × 6 m room, in odom.
+    p = nearest.items[-1]
+    assert p.header.frame_id == "odom" and abs(p.pose.position.x) <= 5.05 and abs(p.pose.position.y) <= 3.05
+
+    # TF through the service, and through a client's local buffer (which catches up on statics).
+    listener = TfListener(session, ns)
+    tf = listener.lookup("odom", "laser", 0, timeout_s=3.0)
+    assert np.isclose(tf.translation[2], 0.3)  # laser height from the static base_link -> laser
+    out = sojourn("tf", "lookup", "odom", "laser", "-n", ns, "--connect", endpoint)
+    assert out.returncode == 0 and "translation" in out.stdout, out.stdout
+    out = sojourn("tf", "-n", ns, "--connect", endpoint)
+    assert "odom" in out.stdout and "laser  (static)" in out.stdout, out.stdout
+    out = sojourn("tf", "lookup", "odom", "nowhere", "-n", ns, "--connect", endpoint)
+    assert out.returncode == 1 and "nowhere" in out.stdout and "base_link" in out.stdout
+
+    # ROS-like tools.
+    out = sojourn("node", "list", "--connect", endpoint)
+    assert all(f"{ns}/{n}" in out.stdout for n in ("tf", "scanner", "monitor", "relay")), out.stdout
+    out = sojourn("topic", "list", "--connect", endpoint)
+    assert f"{ns}/scan" in out.stdout and "sojourn/LaserScan" in out.stdout and f"{ns}/tf " in out.stdout
+    out = sojourn("topic", "echo", f"{ns}/odom", "-c", "1", "--connect", endpoint, timeout=20)
+    assert "child_frame_id: 'base_link'" in out.stdout, out.stdout
+    out = sojourn("topic", "hz", f"{ns}/scan", "--timeout", "2.5", "--connect", endpoint, timeout=20)
+    rates = [float(line.split()[-1]) for line in out.stdout.splitlines() if line.startswith("average rate")]
+    assert rates and 15 < rates[-1] < 25, out.stdout
+
+    children = descendants(proc)
+    assert len(children) >= 4
+    output = stop_launcher(proc)
+    assert proc.returncode == 0, output
+    assert "summary:" in output and "exit code 0" in output
+    for name in ("tf", "scanner", "monitor", "relay"):
+        assert f"[{name}]" in output or name in output.split("summary:")[1]
+    psutil.wait_procs(children, timeout=5)
+    assert not [c for c in children if c.is_running() and c.status() != psutil.STATUS_ZOMBIE]
+
+
+def test_invalid_messages_are_dropped_counted_and_the_node_lives(graph):
+    proc, session, ns, _ = graph
+    pub = session.declare_publisher(f"{ns}/scan")
+    wait_for(lambda: pub.matching_status.matching, timeout=5, what="subscribers to match")
+    wrong = Image.from_array(np.zeros((2, 2), np.uint8), "mono8")
+    for payload in (codec.encode(wrong), b"garbage", codec.encode(wrong)[:30]):
+        pub.put(payload)
+    # The relay's queue (100) keeps them all; the monitor's keep-last-1 may drop some unread.
+    wait_for(lambda: node_info(session, ns, "relay")["inputs"]["scan"]["invalid"] == 3, timeout=5,
+             what="three invalid messages counted")
+    before = node_info(session, ns, "relay")["outputs"]["out"]["published"]
+    wait_for(lambda: node_info(session, ns, "relay")["outputs"]["out"]["published"] > before + 5, timeout=5,
+             what="the relay to keep working")
+    output = stop_launcher(proc)
+    assert "dropped invalid message on" in output and f"{ns}/scan" in output
+    assert "expected sojourn/LaserScan, got sojourn/Image" in output
+
+
+def test_crash_is_reported_with_its_status_and_fails_the_run(tmp_path, namespace, port):
+    f = write_launch(tmp_path, f"""
+        namespace: {namespace}
+        bus: {{listen: [tcp/127.0.0.1:{port}]}}
+        plugins:
+          - {{name: steady, plugin: fixture_plugins:Logger}}
+          - name: crash
+            plugin: fixture_plugins:Crasher
+            params: {{after_s: 0.5, code: 3}}
+          - name: raiser
+            plugin: fixture_plugins:Crasher
+            params: {{after_s: 0.5, code: -1}}
+        """)
+    t0 = time.monotonic()
+    out = sojourn("launch", str(f), "--for", "3")
+    assert out.returncode == 1, out.stdout
+    assert "plugin 'crash' exit 3" in out.stdout
+    assert "plugin 'raiser' exit 1" in out.stdout and "RuntimeError: deliberate crash" in out.stdout
+    assert time.monotonic() - t0 < 15
+    summary = out.stdout.split("summary:")[1]
+    assert "steady" in summary and "exit 0" in summary and "exit 3" in summary
+
+
+def test_required_plugin_ends_the_run_and_respawn_restarts(tmp_path, namespace, port):
+    f = write_launch(tmp_path, f"""
+        namespace: {namespace}
+        bus: {{listen: [tcp/127.0.0.1:{port}]}}
+        plugins:
+          - {{name: steady, plugin: fixture_plugins:Logger}}
+          - name: phoenix
+            plugin: fixture_plugins:Crasher
+            params: {{after_s: 0.2, code: 2}}
+            respawn: true
+            respawn_delay_s: 0.1
+          - name: boss
+            plugin: fixture_plugins:Crasher
+            params: {{after_s: 4.0, code: 0}}
+            required: true
+        """)
+    t0 = time.monotonic()
+    out = sojourn("launch", str(f), "--for", "30")
+    elapsed = time.monotonic() - t0
+    assert "required plugin 'boss' exit 0" in out.stdout, out.stdout
+    assert elapsed < 20  # ended by boss, not by --for
+    assert "respawning phoenix (restart 1)" in out.stdout
+    assert out.returncode == 0, out.stdout  # the respawned one is not counted as a failure
+
+
+def test_stubborn_plugin_is_killed_and_reported(tmp_path, namespace, port):
+    f = write_launch(tmp_path, f"""
+        namespace: {namespace}
+        bus: {{listen: [tcp/127.0.0.1:{port}]}}
+        sigint_timeout_s: 0.5
+        sigterm_timeout_s: 0.5
+        plugins:
+          - {{name: mule, plugin: fixture_plugins:Stubborn}}
+        """)
+    out = sojourn("launch", str(f), "--for", "1")
+    assert "sending SIGKILL to mule" in out.stdout
+    assert "killed by SIGKILL" in out.stdout and out.returncode == 1
+
+
+def test_killed_launcher_leaves_no_orphans(tmp_path, namespace, port):
+    f = write_launch(tmp_path, f"""
+        namespace: {namespace}
+        bus: {{listen: [tcp/127.0.0.1:{port}]}}
+        plugins:
+          - {{name: a, plugin: fixture_plugins:Logger}}
+          - {{name: b, plugin: fixture_plugins:Ticker}}
+        """)
+    proc = start("launch", str(f))
+    children = wait_for(lambda: len(descendants(proc)) >= 2 and descendants(proc), timeout=15, what="children")
+    time.sleep(1.0)
+    proc.kill()  # SIGKILL: the launcher gets no chance to clean up
+    proc.communicate()
+    gone, alive = psutil.wait_procs(children, timeout=5)
+    assert not alive, alive
+
+
+def test_keep_last_queue_drops_the_oldest_and_counts(tmp_path, namespace, port):
+    f = write_launch(tmp_path, f"""
+        namespace: {namespace}
+        bus: {{listen: [tcp/127.0.0.1:{port}]}}
+        plugins:
+          - {{name: sink, plugin: fixture_plugins:SlowSink, params: {{delay_s: 0.05}}}}
+        """)
+    proc = start("launch", str(f))
+    try:
+        session = wait_for(lambda: _try_open(f"tcp/127.0.0.1:{port}"), timeout=15, what="bus")
+        wait_for(lambda: "sink" in _alive(session, namespace), timeout=15, what="sink up")
+        pub = session.declare_publisher(f"{namespace}/scan")
+        wait_for(lambda: pub.matching_status.matching, timeout=5, what="the sink to match")
+        scan = LaserScan(angle_min=0, angle_max=1, angle_increment=0.01, range_min=0, range_max=1, ranges=np.ones(101))
+        for _ in range(60):
+            pub.put(codec.encode(scan))
+        info = wait_for(lambda: (i := node_info(session, namespace, "sink")["inputs"]["scan"])["received"] == 60 and i,
+                        timeout=10, what="60 received")
+        assert info["dropped"] >= 30  # the handler takes 50 ms, the queue holds 2
+        session.close()
+        out = stop_launcher(proc)
+        assert "fell behind: dropped" in out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def test_sim_clock_drives_timers_and_stamps(tmp_path, namespace, port):
+    f = write_launch(tmp_path, f"""
+        namespace: {namespace}
+        bus: {{listen: [tcp/127.0.0.1:{port}]}}
+        clock: sim
+        plugins:
+          - {{name: ticker, plugin: fixture_plugins:Ticker, params: {{period_s: 1.0}}}}
+        """)
+    proc = start("launch", str(f))
+    try:
+        session = wait_for(lambda: _try_open(f"tcp/127.0.0.1:{port}"), timeout=15, what="bus")
+        wait_for(lambda: "ticker" in _alive(session, namespace), timeout=15, what="ticker up")
+        ticks = Collector(session, f"{namespace}/tick", PoseStamped)
+        clock = session.declare_publisher(f"{namespace}/clock")
+        wait_for(lambda: clock.matching_status.matching, timeout=5, what="the ticker to match")
+        clock.put(codec.encode(Clock(clock=100 * 10**9)))
+        time.sleep(1.5)  # 1.5 s of wall time but no sim time: no tick
+        assert len(ticks) == 0
+        for i in range(1, 201):  # 20 simulated seconds in about a quarter of a second
+            clock.put(codec.encode(Clock(clock=100 * 10**9 + i * 10**8)))
+            time.sleep(0.001)
+        wait_for(lambda: len(ticks) >= 19, timeout=5, what="19 ticks")
+        time.sleep(0.3)
+        stamps = [t.header.stamp for t in ticks.items]
+        assert 19 <= len(stamps) <= 21
+        assert all(100 * 10**9 <= s <= 120 * 10**9 for s in stamps)
+        assert np.allclose(np.diff(stamps), 1e9, atol=2e8)
+        session.close()
+    finally:
+        stop_launcher(proc)
+
+
+def test_run_alone_reports_bad_params_and_missing_bus(port):
+    out = sojourn("run", "synthetic_scan", "--param", "rate_hz=-2", "--param", "beams=lots")
+    assert out.returncode == 2
+    assert "rate_hz: Input should be greater than 0" in out.stdout and "beams:" in out.stdout
+    out = sojourn("run", "synthetic_scan", "--connect", f"tcp/127.0.0.1:{port}")
+    assert out.returncode == 3 and "cannot reach the sojourn bus" in out.stdout and "sojourn bus" in out.stdout
+    out = sojourn("run", "nope")
+    assert out.returncode == 2 and "no plugin 'nope'" in out.stdout
+
+
+def test_list_plugins_shows_descriptions():
+    out = sojourn("list", "plugins")
+    assert out.returncode == 0
+    lines = {line.split()[0]: line for line in out.stdout.splitlines() if line.strip()}
+    assert {"tf", "recorder", "synthetic_scan", "scan_monitor"} <= set(lines)
+    assert "Buffers transforms" in lines["tf"]
