@@ -120,36 +120,41 @@ def _scan_from(d: dict) -> dict:
             "ranges": d["ranges"], "intensities": d["intensities"]}
 
 
+def _align(n: int, k: int) -> int:
+    return -(-n // k) * k
+
+
+def _packed(fields: list[dict], stride: int) -> np.dtype:
+    """The numpy view of Foxglove packed elements (foxglove.PackedElementField)."""
+    return np.dtype({"names": [f["name"] for f in fields], "offsets": [f["offset"] for f in fields],
+                     "formats": [_le(NUMERIC_DTYPES[f["type"]]) for f in fields], "itemsize": stride})
+
+
 def _cloud_to(m: Any) -> dict:
     # x, y, z float32 first, then each extra field Foxglove has a numeric type for, aligned.
-    names, dtypes, offsets, end, kept = ["x", "y", "z"], [np.dtype("float32")] * 3, [0, 4, 8], 12, {}
+    fields, end, kept = [{"name": a, "offset": 4 * i, "type": NUMERIC_TYPES[np.dtype("float32")]}
+                         for i, a in enumerate("xyz")], 12, {}
     for name, values in m.fields.items():
         if values.dtype not in NUMERIC_TYPES or name in ("x", "y", "z"):
             kept[name] = values  # int64, bool, ...: exact under "sojourn"
             continue
-        offset = -(-end // values.itemsize) * values.itemsize
-        names.append(name), dtypes.append(values.dtype), offsets.append(offset)
-        end = offset + values.itemsize
-    stride = -(-end // max(dt.itemsize for dt in dtypes)) * max(dt.itemsize for dt in dtypes)
-    packed = np.zeros(len(m.points), np.dtype({"names": names, "formats": [_le(dt) for dt in dtypes],
-                                               "offsets": offsets, "itemsize": stride}))
-    for i, axis in enumerate("xyz"):
-        packed[axis] = m.points[:, i]
-    for name in names[3:]:
-        packed[name] = m.fields[name]
-    return {**_header(m.header), "pose": _IDENTITY, "point_stride": stride,
-            "fields": [{"name": n, "offset": o, "type": NUMERIC_TYPES[dt]} for n, o, dt in zip(names, offsets, dtypes)],
+        fields.append({"name": name, "offset": _align(end, values.itemsize), "type": NUMERIC_TYPES[values.dtype]})
+        end = fields[-1]["offset"] + values.itemsize
+    stride = _align(end, max(NUMERIC_DTYPES[f["type"]].itemsize for f in fields))
+    packed = np.zeros(len(m.points), _packed(fields, stride))
+    packed["x"], packed["y"], packed["z"] = m.points.T
+    for f in fields[3:]:
+        packed[f["name"]] = m.fields[f["name"]]
+    return {**_header(m.header), "pose": _IDENTITY, "point_stride": stride, "fields": fields,
             "data": base64.b64encode(packed.tobytes()).decode(), **({EXTRA: {"fields": kept}} if kept else {})}
 
 
 def _cloud_from(d: dict) -> dict:
-    fields = d["fields"]
-    packed = np.frombuffer(base64.b64decode(d["data"]), np.dtype({
-        "names": [f["name"] for f in fields], "formats": [_le(NUMERIC_DTYPES[f["type"]]) for f in fields],
-        "offsets": [f["offset"] for f in fields], "itemsize": d["point_stride"]}))
+    packed = np.frombuffer(base64.b64decode(d["data"]), _packed(d["fields"], d["point_stride"]))
     points = np.stack([packed[a].astype(np.float32) for a in "xyz"], axis=1).reshape(-1, 3)
-    extra = {f["name"]: packed[f["name"]].astype(NUMERIC_DTYPES[f["type"]]) for f in fields[3:]}
-    return {"header": _unheader(d), "points": points, "fields": {**extra, **d.get(EXTRA, {}).get("fields", {})}}
+    fields = {f["name"]: packed[f["name"]].astype(NUMERIC_DTYPES[f["type"]])
+              for f in d["fields"] if f["name"] not in ("x", "y", "z")}
+    return {"header": _unheader(d), "points": points, "fields": {**fields, **d.get(EXTRA, {}).get("fields", {})}}
 
 
 def _image_to(m: Any) -> dict:

@@ -178,7 +178,7 @@ class McapRecorder:
             yield
         except OSError as e:
             until = (f", up to log time {self._flushed_until / 1e9:.3f} s" if self._flushed_until else "")
-            self._error = (f"writing recording {self.path} failed: {e.strerror or e}. The file keeps the "
+            self._error = (f"writing recording {self.path} failed: {e.strerror or e}. The file keeps at least the "
                            f"{self._flushed} messages flushed before{until} (read_messages reads them; the file "
                            f"has no summary); {self.count - self._flushed} later messages and any new ones are lost")
             raise RecordingError(self._error) from None
@@ -367,12 +367,18 @@ class _Records:
 def _topic_filter(topics: Iterable[str] | None) -> Callable[[str], bool]:
     if topics is None:
         return lambda key: True
+    topics = list(topics)
     try:
         exprs = [zenoh.KeyExpr(t) for t in topics]
     except zenoh.ZError as e:
-        raise ValueError(f"invalid topic in {list(topics)}: {e}") from None
-    cache: dict[str, bool] = {}
-    return lambda key: cache.setdefault(key, any(e.includes(zenoh.KeyExpr(key)) for e in exprs))
+        raise ValueError(f"invalid topic in {topics}: {e}") from None
+    cache: dict[str, bool] = {}  # one answer per key, not per message
+
+    def wanted(key: str) -> bool:
+        if key not in cache:
+            cache[key] = any(e.includes(zenoh.KeyExpr(key)) for e in exprs)
+        return cache[key]
+    return wanted
 
 
 def _decode(records: _Records, channel: Channel, data: bytes) -> Message:
@@ -413,7 +419,10 @@ def summarize(path: str | os.PathLike) -> dict[str, Any]:
     """Start, end, duration and per-channel counts; from the summary section when the file was
     finished, else by reading it through (``truncated`` says which)."""
     path = str(path)
-    size = os.path.getsize(path)
+    try:
+        size = os.path.getsize(path)
+    except OSError as e:
+        raise RecordingError(f"cannot read recording {path}: {e.strerror or e}") from None
     channels, schemas, counts, meta = {}, {}, {}, {}
     start = end = None
     truncated = False

@@ -240,8 +240,8 @@ def test_disk_full_is_a_clear_error(tmp_path, monkeypatch):
     with pytest.raises(RecordingError) as err:
         rec.flush()
     text = str(err.value)
-    assert "No space left on device" in text and "keeps the 5 messages" in text and "1 later messages" in text
-    with pytest.raises(RecordingError, match="keeps the 5 messages"):
+    assert "No space left on device" in text and "keeps at least the 5 messages" in text and "1 later messages" in text
+    with pytest.raises(RecordingError, match="keeps at least the 5 messages"):
         rec.write("robot/clock", Clock(clock=6), T + 6)  # and it says so again, not a confusing follow-up
     rec.close()
     assert [m.clock for *_, m in read_messages(path)] == [0, 1, 2, 3, 4]
