@@ -276,18 +276,26 @@ def cmd_tf(a: argparse.Namespace) -> int:
 
 def cmd_record(a: argparse.Namespace) -> int:
     from sojourn.core import recording
-    keys = [k if a.absolute else bus.resolve_key(a.namespace, k) for k in a.keys]
-    with _session(a) as s:
-        result = recording.record(s, keys, a.output, duration_s=a.for_s)
+    try:
+        keys = [k if a.absolute else bus.resolve_key(a.namespace, k) for k in a.keys]
+        with _session(a) as s:
+            result = recording.record(s, keys, a.output, duration_s=a.for_s)
+    except (recording.RecordingError, ValueError, OSError) as e:
+        return _fail(str(e), 1)
     print(f"wrote {a.output}: {result}")
     return 0
 
 
 def cmd_replay(a: argparse.Namespace) -> int:
     from sojourn.core import recording
-    with _session(a) as s:
-        result = recording.replay(a.file, s, rate=a.rate, fast=a.fast, topics=a.topics, loop=a.loop,
-                                  namespace_remap=a.remap_namespace)
+    if not Path(a.file).exists():
+        return _fail(f"no such file {a.file}")
+    try:
+        with _session(a) as s:
+            result = recording.replay(a.file, s, rate=a.rate, fast=a.fast, topics=a.topics, loop=a.loop,
+                                      namespace_remap=a.remap_namespace)
+    except (recording.RecordingError, ValueError) as e:
+        return _fail(str(e), 1)
     print(f"replayed {a.file}: {result}")
     return 0
 
@@ -296,7 +304,10 @@ def cmd_info(a: argparse.Namespace) -> int:
     from sojourn.core import recording
     if not Path(a.file).exists():
         return _fail(f"no such file {a.file}")
-    print(recording.format_info(recording.summarize(a.file)))
+    try:
+        print(recording.format_info(recording.summarize(a.file)))
+    except recording.RecordingError as e:
+        return _fail(str(e), 1)
     return 0
 
 
@@ -369,7 +380,8 @@ def build_parser() -> argparse.ArgumentParser:
     tf.set_defaults(func=cmd_tf)
 
     rec = sub.add_parser("record", help="record keys to an MCAP file")
-    rec.add_argument("keys", nargs="+", metavar="KEYEXPR", help="relative to the namespace, e.g. '**' or scan")
+    rec.add_argument("keys", nargs="+", metavar="KEYEXPR",
+                     help="Zenoh key expressions relative to the namespace, e.g. '**' or 'scan' or 'camera/*'")
     rec.add_argument("-o", "--output", required=True)
     rec.add_argument("--for", dest="for_s", type=float, metavar="SECONDS")
     rec.add_argument("--absolute", action="store_true", help="keys are full key expressions")
@@ -381,7 +393,8 @@ def build_parser() -> argparse.ArgumentParser:
     g = rp.add_mutually_exclusive_group()
     g.add_argument("--rate", type=float, default=1.0)
     g.add_argument("--fast", action="store_true", help="as fast as possible")
-    rp.add_argument("--topics", nargs="+", metavar="KEY")
+    rp.add_argument("--topics", nargs="+", metavar="KEYEXPR",
+                    help="Zenoh key expressions of the keys to replay (prefix match is `demo/scan$*`, any chunk `*`)")
     rp.add_argument("--loop", action="store_true")
     rp.add_argument("--remap-namespace", metavar="OLD=NEW")
     _bus_args(rp, namespace=False)

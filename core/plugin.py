@@ -32,6 +32,8 @@ from pydantic import BaseModel, ConfigDict
 from sojourn.core.message import Message
 
 if TYPE_CHECKING:
+    import zenoh
+
     from sojourn.core.node import NodeRuntime
     from sojourn.core.tf import TfListener
 
@@ -115,6 +117,12 @@ class Plugin:
         ``handler(msg)`` when ``type`` is given, ``handler(msg, key)`` for any registered type,
         or ``handler(payload_bytes, key, receive_ns)`` with ``raw=True`` (no decoding)."""
         self._rt.subscribe(keyexpr, handler, type, queue, raw)
+
+    @property
+    def session(self) -> "zenoh.Session":
+        """The node's Zenoh session, for what the declarations above do not cover (queryables,
+        queries). Prefer inputs and outputs: they are typed, counted and remappable."""
+        return self._rt.session
 
     def key(self, name: str) -> str:
         """The full key an input or output resolved to (after namespace and remaps)."""

@@ -311,3 +311,35 @@ def test_list_plugins_shows_descriptions():
     lines = {line.split()[0]: line for line in out.stdout.splitlines() if line.strip()}
     assert {"tf", "recorder", "synthetic_scan", "scan_monitor"} <= set(lines)
     assert "Buffers transforms" in lines["tf"]
+
+
+def test_port_zero_and_nothing_listens_beyond_loopback(tmp_path, namespace):
+    f = write_launch(tmp_path, f"""
+        namespace: {namespace}
+        bus: {{listen: [tcp/127.0.0.1:0]}}
+        plugins:
+          - {{name: a, plugin: fixture_plugins:Ticker}}
+          - {{name: b, plugin: fixture_plugins:Logger}}
+        """)
+    proc = start("launch", str(f))
+    try:
+        # Both children connect to the port the router really got, or they would never come up.
+        wait_for(lambda: len(descendants(proc)) >= 2, timeout=15, what="children")
+        procs = [psutil.Process(proc.pid), *descendants(proc)]
+
+        def listening():
+            socks = []
+            for p in procs:
+                conns = p.net_connections(kind="inet") if hasattr(p, "net_connections") else p.connections(kind="inet")
+                socks += [c for c in conns if c.status == psutil.CONN_LISTEN]
+            return socks
+        socks = wait_for(lambda: len(listening()) >= 3 and listening(), timeout=15, what="router + 2 peers listening")
+        assert all(s.laddr.ip == "127.0.0.1" for s in socks), socks
+        udp = [c for p in procs for c in (p.net_connections(kind="udp") if hasattr(p, "net_connections") else p.connections(kind="udp"))]
+        assert not udp, f"multicast scouting should be off: {udp}"
+        out = stop_launcher(proc)
+        assert "bus on tcp/127.0.0.1:" in out and ":0," not in out.splitlines()[0]
+        assert proc.returncode == 0, out
+    finally:
+        if proc.poll() is None:
+            proc.kill()

@@ -40,8 +40,7 @@ class Recorder(Plugin):
         for key in keys:  # wildcards never match `@` chunks, so node tokens and TF services stay out
             self.subscribe(key, self.on_payload, raw=True, queue=self.params.queue)
         # Statics sent before we subscribed are asked for now and whenever a node may have started.
-        # (The Plugin API has no session accessor yet, hence the runtime's.)
-        statics = StaticCatchUp(self._rt.session, keys)
+        statics = StaticCatchUp(self.session, keys)
         statics.poll(self.rec, self.now())
         self.every(2.0, lambda: statics.poll(self.rec, self.now()))
         self.log.info("recording %s to %s", ", ".join(keys), path)

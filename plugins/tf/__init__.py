@@ -28,7 +28,7 @@ class TfService(Plugin):
     def on_start(self) -> None:
         self.buffer = TransformBuffer(cache_time_s=self.params.cache_time_s)
         self.rejected = 0
-        session = self._rt.session
+        session = self.session
         self._queryables = [
             session.declare_queryable(f"{self.namespace}/{LOOKUP_KEY}", self._on_lookup),
             session.declare_queryable(f"{self.namespace}/{TREE_KEY}", self._on_tree),
