@@ -1,31 +1,35 @@
-"""The wire format: a small JSON header for the scalar fields, raw bytes for every array.
+"""The wire format: JSON for the scalar fields, raw bytes for every array.
 
 Layout of one payload::
 
-    b"SJ" | version (u8) | 0 (u8) | header length (u32 LE) | header (UTF-8 JSON) | array bytes
+    b"SJ" | version (u8) | 0 (u8) | table length (u32 LE) | fields length (u32 LE)
+          | table JSON | fields JSON | padding to 8 | array bytes (each 8-byte aligned)
 
-The header is ``{"t": type name, "d": fields, "a": [[dtype, shape, offset], ...]}`` where each
-array inside ``d`` is replaced by ``{"$nd": index}``. Arrays are 8-byte aligned after the header
-and are decoded without copying (``numpy.frombuffer``), so a 640×360 float32 image costs one
-memory copy per hop instead of a trip through JSON text. The message is validated against its
-pydantic model on decode, so a corrupt or wrong payload raises :class:`DecodeError`.
+The table is ``{"t": type name, "a": [[dtype, shape, offset], ...]}``; the fields are the
+message as pydantic JSON with each array replaced by ``{"$nd": index}``. pydantic writes and
+parses the fields in one pass in Rust (the arrays go out of band through a serialization /
+validation context), and arrays are decoded without copying (``numpy.frombuffer``), so a
+640×360 float32 image costs one memory copy per hop instead of a trip through JSON text.
+Every message is validated against its model on decode; a corrupt or wrong payload raises
+:class:`DecodeError`.
 """
 
 from __future__ import annotations
 
-import json
+import math
 import struct
-from typing import Any
 
 import numpy as np
 from pydantic import ValidationError
+from pydantic_core import from_json, to_json
 
-from sojourn.core.message import Message, message_type
+from sojourn.core.message import WIRE_ARRAYS_IN, WIRE_ARRAYS_OUT, Message, message_type
 
 MAGIC = b"SJ"
-VERSION = 1
-_PREFIX = struct.Struct("<2sBBI")
+VERSION = 2
+_PREFIX = struct.Struct("<2sBBII")
 _ALIGN = 8
+_PADS = [b"\0" * n for n in range(_ALIGN)]
 
 
 class DecodeError(ValueError):
@@ -34,93 +38,73 @@ class DecodeError(ValueError):
 
 def encode(msg: Message) -> bytes:
     arrays: list[np.ndarray] = []
-
-    def strip(value: Any) -> Any:
-        if isinstance(value, np.ndarray):
-            arrays.append(np.ascontiguousarray(value))
-            return {"$nd": len(arrays) - 1}
-        if isinstance(value, dict):
-            return {k: strip(v) for k, v in value.items()}
-        if isinstance(value, list):
-            return [strip(v) for v in value]
-        return value
-
-    fields = strip(msg.model_dump())
+    fields = msg.__pydantic_serializer__.to_json(msg, context={WIRE_ARRAYS_OUT: arrays})
     table, offset = [], 0
     for arr in arrays:
-        table.append([arr.dtype.str, arr.shape, offset])
+        table.append((arr.dtype.str, arr.shape, offset))
         offset += -(-arr.nbytes // _ALIGN) * _ALIGN
-    header = json.dumps({"t": msg.__type_name__, "d": fields, "a": table}, separators=(",", ":"),
-                        allow_nan=True).encode()
-    pad = -(len(header) + _PREFIX.size) % _ALIGN
-    parts = [_PREFIX.pack(MAGIC, VERSION, 0, len(header) + pad), header, b" " * pad]
+    head = to_json({"t": msg.__type_name__, "a": table})
+    parts = [_PREFIX.pack(MAGIC, VERSION, 0, len(head), len(fields)), head, fields,
+             _PADS[-(_PREFIX.size + len(head) + len(fields)) % _ALIGN]]
     for arr in arrays:
-        parts.append(arr.tobytes() if not arr.flags.c_contiguous else memoryview(arr).cast("B"))
-        if arr.nbytes % _ALIGN:
-            parts.append(b"\0" * (_ALIGN - arr.nbytes % _ALIGN))
+        parts.append(memoryview(arr).cast("B") if arr.ndim else arr.tobytes())
+        parts.append(_PADS[-arr.nbytes % _ALIGN])
     return b"".join(parts)
 
 
 def peek_type(payload: bytes | memoryview) -> str:
     """The type name a payload claims, without validating it."""
-    return _header(payload)[0]["t"]
+    return _table(payload)[0]["t"]
 
 
 def decode(payload: bytes | memoryview, expected: type[Message] | None = None) -> Message:
     """Rebuild and validate a message. ``expected`` rejects payloads of another type."""
-    head, body_start = _header(payload)
+    head, fields_at, fields_len = _table(payload)
+    name = head["t"]
     try:
-        name, fields, table = head["t"], head["d"], head["a"]
-        cls = expected if expected is not None and name == expected.__type_name__ else None
-        if cls is None:
-            if expected is not None:
+        if expected is not None:
+            if name != expected.__type_name__:
                 raise DecodeError(f"expected {expected.__type_name__}, got {name}")
+            cls = expected
+        else:
             cls = message_type(name)
-        buf = memoryview(payload)[body_start:]
+        body = fields_at + fields_len
+        body += -body % _ALIGN
         arrays = []
-        for dtype, shape, offset in table:
+        for dtype, shape, offset in head["a"]:
             dt = np.dtype(dtype)
-            count = int(np.prod(shape, dtype=np.int64))
-            if offset < 0 or offset + count * dt.itemsize > len(buf):
+            count = math.prod(shape)
+            if offset < 0 or count < 0 or body + offset + count * dt.itemsize > len(payload):
                 raise DecodeError("array data runs past the end of the payload")
-            arrays.append(np.frombuffer(buf, dtype=dt, count=count, offset=offset).reshape(shape))
-        return cls.model_validate(_restore(fields, arrays))
+            arrays.append(np.frombuffer(payload, dtype=dt, count=count, offset=body + offset).reshape(shape))
+        return cls.model_validate_json(bytes(payload[fields_at:fields_at + fields_len]),
+                                       context={WIRE_ARRAYS_IN: arrays})
     except DecodeError:
         raise
     except ValidationError as e:
-        raise DecodeError(f"invalid {head.get('t')}: {_short(e)}") from None
+        raise DecodeError(f"invalid {name}: {_short(e)}") from None
     except (KeyError, TypeError, ValueError, IndexError) as e:
         raise DecodeError(f"corrupt payload: {type(e).__name__}: {e}") from None
 
 
-def _header(payload: bytes | memoryview) -> tuple[dict, int]:
+def _table(payload: bytes | memoryview) -> tuple[dict, int, int]:
     if len(payload) < _PREFIX.size:
         raise DecodeError(f"payload of {len(payload)} bytes is too short for a sojourn message")
-    magic, version, _, length = _PREFIX.unpack_from(payload)
+    magic, version, _, table_len, fields_len = _PREFIX.unpack_from(payload)
     if magic != MAGIC:
         raise DecodeError("not a sojourn message (bad magic)")
     if version != VERSION:
         raise DecodeError(f"wire version {version}, this build reads {VERSION}")
-    end = _PREFIX.size + length
-    if end > len(payload):
+    fields_at = _PREFIX.size + table_len
+    if fields_at + fields_len > len(payload):
         raise DecodeError("header runs past the end of the payload")
     try:
-        head = json.loads(bytes(payload[_PREFIX.size:end]))
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        head = from_json(bytes(payload[_PREFIX.size:fields_at]))
+    except ValueError as e:
         raise DecodeError(f"corrupt header: {e}") from None
-    if not isinstance(head, dict) or "t" not in head:
-        raise DecodeError("corrupt header: no type name")
-    return head, end
-
-
-def _restore(value: Any, arrays: list[np.ndarray]) -> Any:
-    if isinstance(value, dict):
-        if len(value) == 1 and "$nd" in value:
-            return arrays[value["$nd"]]
-        return {k: _restore(v, arrays) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_restore(v, arrays) for v in value]
-    return value
+    if not isinstance(head, dict) or not isinstance(head.get("t"), str) or not isinstance(head.get("a"), list):
+        raise DecodeError("corrupt header: no type name or array table")
+    return head, fields_at, fields_len
 
 
 def _short(e: ValidationError) -> str:

@@ -17,6 +17,8 @@ from pydantic import BaseModel, ConfigDict
 from pydantic_core import core_schema
 
 _REGISTRY: dict[str, type["Message"]] = {}
+# Context keys through which the wire codec moves arrays past pydantic's JSON (see codec.py).
+WIRE_ARRAYS_IN, WIRE_ARRAYS_OUT = "sojourn.arrays_in", "sojourn.arrays_out"
 
 
 class ArraySpec:
@@ -43,6 +45,25 @@ class ArraySpec:
             raise ValueError(f"expected shape ({want}), got {arr.shape}")
         return arr
 
+    def _validate(self, value: Any, info: core_schema.ValidationInfo) -> np.ndarray:
+        # The wire codec passes decoded arrays out of band and leaves {"$nd": i} in the JSON.
+        if isinstance(value, dict) and info.context is not None and WIRE_ARRAYS_IN in info.context:
+            try:
+                value = info.context[WIRE_ARRAYS_IN][value["$nd"]]
+            except (KeyError, IndexError, TypeError):
+                raise ValueError("bad array reference") from None
+        return self.validate(value)
+
+    @staticmethod
+    def _serialize(arr: np.ndarray, info: core_schema.SerializationInfo) -> Any:
+        if not info.mode_is_json():
+            return arr
+        if info.context is not None and WIRE_ARRAYS_OUT in info.context:
+            out = info.context[WIRE_ARRAYS_OUT]
+            out.append(np.ascontiguousarray(arr))
+            return {"$nd": len(out) - 1}
+        return arr.tolist()
+
     def json_schema(self) -> dict[str, Any]:
         kind = self.dtype.kind if self.dtype is not None else "f"
         schema: dict[str, Any] = {"type": "integer" if kind in "biu" else "number"}
@@ -54,11 +75,9 @@ class ArraySpec:
         return schema
 
     def __get_pydantic_core_schema__(self, source: Any, handler: Any) -> core_schema.CoreSchema:
-        return core_schema.no_info_plain_validator_function(
-            self.validate,
-            serialization=core_schema.plain_serializer_function_ser_schema(
-                lambda a: a.tolist(), when_used="json"
-            ),
+        return core_schema.with_info_plain_validator_function(
+            self._validate,
+            serialization=core_schema.plain_serializer_function_ser_schema(self._serialize, info_arg=True),
         )
 
     def __get_pydantic_json_schema__(self, schema: Any, handler: Any) -> dict[str, Any]:
@@ -74,7 +93,8 @@ def Array(dtype: str | None, *shape: int | None) -> Any:
 class Message(BaseModel):
     """Base of every sojourn message type."""
 
-    model_config = ConfigDict(extra="forbid")
+    # NaN and inf are legal readings (a beam with no return): keep them in JSON as constants.
+    model_config = ConfigDict(extra="forbid", ser_json_inf_nan="constants")
     __type_name__: ClassVar[str] = ""
 
     @classmethod

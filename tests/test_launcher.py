@@ -289,7 +289,7 @@ def test_sim_clock_drives_timers_and_stamps(tmp_path, namespace, port):
         stamps = [t.header.stamp for t in ticks.items]
         assert 19 <= len(stamps) <= 21
         assert all(100 * 10**9 <= s <= 120 * 10**9 for s in stamps)
-        assert np.allclose(np.diff(stamps), 1e9, atol=2e8)
+        assert np.allclose(np.diff(stamps), 1e9, atol=5e8)  # the clock runs 100× real time here
         session.close()
     finally:
         stop_launcher(proc)
