@@ -44,28 +44,26 @@ class _Subscription:
         self.buffer: deque = deque(maxlen=depth)
         self.lock = threading.Lock()
         self.received = self.dropped = self.invalid = 0
-        self._last_drop_log = self._last_invalid_log = 0.0
-        self._unlogged_drops = 0
+        self._last_drop_log = self._last_invalid_log = -_RATE_LIMIT_S
         self.sub = rt.session.declare_subscriber(key, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:  # Zenoh thread
         item = (sample.payload.to_bytes(), str(sample.key_expr), self.rt.clock.now())
         with self.lock:
             self.received += 1
-            if len(self.buffer) == self.buffer.maxlen:
+            dropping = len(self.buffer) == self.buffer.maxlen
+            if dropping:
                 self.dropped += 1
-                self._unlogged_drops += 1
             self.buffer.append(item)
         self.rt._ready.put(self)
+        if dropping:
+            self._log_drops()
 
     def dispatch_one(self) -> None:
         with self.lock:
             if not self.buffer:
                 return  # its token outlived a message the bounded queue dropped
             payload, key, recv_ns = self.buffer.popleft()
-            drops, self._unlogged_drops = self._unlogged_drops, 0
-        if drops:
-            self._log_drops(drops)
         if self.raw:
             self.handler(payload, key, recv_ns)
             return
@@ -81,12 +79,12 @@ class _Subscription:
             return
         self.handler(msg) if self.type is not None else self.handler(msg, key)
 
-    def _log_drops(self, drops: int) -> None:
+    def _log_drops(self) -> None:  # Zenoh thread, rate-limited
         now = time.monotonic()
         if now - self._last_drop_log > _RATE_LIMIT_S:
             self._last_drop_log = now
-            self.rt.log.warning("input %r (%s) fell behind: dropped %d oldest messages (%d in all; queue %d)",
-                                self.name, self.key, drops, self.dropped, self.buffer.maxlen)
+            self.rt.log.warning("input %r (%s) fell behind: dropping the oldest messages (%d so far; queue %d)",
+                                self.name, self.key, self.dropped, self.buffer.maxlen)
 
     def stats(self) -> dict[str, Any]:
         return {"key": self.key, "type": self.type.__type_name__ if self.type else "*",

@@ -36,14 +36,20 @@ class SlowSink(Plugin):
 
 
 class Crasher(Plugin):
-    """Exits with `code` (or raises, with code -1) after `after_s` seconds."""
+    """Exits with `code` (or raises, with code -1) after `after_s` seconds; with `once_marker`,
+    only when that file does not exist yet (it creates it), so a respawned one stays up."""
 
     class Params(BaseModel):
         after_s: float = 0.3
         code: int = 3
+        once_marker: str = ""
 
     def on_start(self) -> None:
         self.t0 = time.monotonic()
+        if self.params.once_marker:
+            if os.path.exists(self.params.once_marker):
+                return
+            open(self.params.once_marker, "w").close()
         self.every(0.05, self.check)
 
     def check(self) -> None:

@@ -188,7 +188,7 @@ def test_required_plugin_ends_the_run_and_respawn_restarts(tmp_path, namespace, 
           - {{name: steady, plugin: fixture_plugins:Logger}}
           - name: phoenix
             plugin: fixture_plugins:Crasher
-            params: {{after_s: 0.2, code: 2}}
+            params: {{after_s: 0.2, code: 2, once_marker: "{tmp_path / 'crashed-once'}"}}
             respawn: true
             respawn_delay_s: 0.1
           - name: boss
@@ -201,7 +201,7 @@ def test_required_plugin_ends_the_run_and_respawn_restarts(tmp_path, namespace, 
     elapsed = time.monotonic() - t0
     assert "required plugin 'boss' exit 0" in out.stdout, out.stdout
     assert elapsed < 20  # ended by boss, not by --for
-    assert "respawning phoenix (restart 1)" in out.stdout
+    assert "respawning phoenix (restart 1)" in out.stdout and "restart 2" not in out.stdout
     assert out.returncode == 0, out.stdout  # the respawned one is not counted as a failure
 
 
@@ -257,7 +257,7 @@ def test_keep_last_queue_drops_the_oldest_and_counts(tmp_path, namespace, port):
         assert info["dropped"] >= 30  # the handler takes 50 ms, the queue holds 2
         session.close()
         out = stop_launcher(proc)
-        assert "fell behind: dropped" in out
+        assert "fell behind: dropping the oldest messages" in out
     finally:
         if proc.poll() is None:
             proc.kill()
