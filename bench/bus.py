@@ -58,6 +58,10 @@ from sojourn.schemas import Clock, Header, Image, LaserScan
 
 SEED = 20240611
 PAYLOADS = ("small", "scan", "image")
+# raw: plain Zenoh that forwards payloads it never reads (the strict baseline the goals use);
+# raw-read: plain Zenoh that copies each received payload into Python bytes, as a program that
+# uses the data must; sojourn: typed messages through plugins.
+PATHS = ("raw", "raw-read", "sojourn")
 TYPES: dict[str, type[Message]] = {"small": Clock, "scan": LaserScan, "image": Image}
 SINK_QUEUE_BYTES = 512 * 1024 * 1024  # the throughput sink's input queue may hold this much
 
@@ -146,10 +150,12 @@ def role_echo(a: argparse.Namespace) -> int:
     if a.path == "sojourn":
         return _run_node(BenchEcho, "echo", a.ns, a.endpoint)
     session = bus.open_peer(a.endpoint)
+    read = a.path == "raw-read"  # a raw Zenoh program that uses what it receives copies it out first
     keep = []
     for p in PAYLOADS:
         pub = session.declare_publisher(f"{a.ns}/pong_{p}")
-        keep.append((pub, session.declare_subscriber(f"{a.ns}/ping_{p}", lambda s, pub=pub: pub.put(s.payload))))
+        keep.append((pub, session.declare_subscriber(
+            f"{a.ns}/ping_{p}", lambda s, pub=pub: pub.put(s.payload.to_bytes() if read else s.payload))))
     _emit("READY")
     STOP.wait()
     session.close()
@@ -166,7 +172,7 @@ def role_ping(a: argparse.Namespace) -> int:
             n, warm = (a.n_image, a.warm_image) if p == "image" else (a.n, a.warm)
             replies: queue.SimpleQueue = queue.SimpleQueue()
             pub = session.declare_publisher(f"{a.ns}/ping_{p}")
-            if sojourn:  # what a node's input does in the Zenoh callback: copy the payload out
+            if sojourn or a.path == "raw-read":  # copy the payload out, as a node's input does
                 sub = session.declare_subscriber(f"{a.ns}/pong_{p}", lambda s: replies.put(s.payload.to_bytes()))
             else:
                 sub = session.declare_subscriber(f"{a.ns}/pong_{p}", lambda s: replies.put(s.payload))
@@ -192,7 +198,7 @@ def role_ping(a: argparse.Namespace) -> int:
                 replies.get()
             pub.put(payload)  # a correctness check, outside the timing
             got = replies.get(timeout=5.0)
-            if (codec.decode(got, T) != msg) if sojourn else (got.to_bytes() != payload):
+            if (codec.decode(got, T) != msg) if sojourn else (bytes(got if isinstance(got, bytes) else got.to_bytes()) != payload):
                 raise RuntimeError(f"echo of {p} came back changed")
             lost = 0
             for _ in range(warm):
@@ -274,8 +280,11 @@ def role_sink(a: argparse.Namespace) -> int:
         return _run_node(_sink_plugin(a.payload, win), "sink", a.ns, a.endpoint)
     session = bus.open_peer(a.endpoint)
     received = [0]
+    read = a.path == "raw-read"
 
-    def on_sample(_sample) -> None:
+    def on_sample(sample) -> None:
+        if read:
+            sample.payload.to_bytes()
         received[0] += 1
         win.hit()
     sub = session.declare_subscriber(f"{a.ns}/data", on_sample)
@@ -468,7 +477,7 @@ def main_bench(a: argparse.Namespace) -> int:
     t_start = time.monotonic()
     try:
         for i in range(a.repeat):
-            paths = ("raw", "sojourn") if i % 2 == 0 else ("sojourn", "raw")  # alternate who goes first
+            paths = PATHS if i % 2 == 0 else PATHS[::-1]  # alternate who goes first
             run: dict = {path: {p: {} for p in a.payloads} for path in paths}
             for path in paths:
                 print(f"[{i + 1}/{a.repeat}] latency {path} ...", file=sys.stderr, flush=True)
@@ -490,24 +499,24 @@ def main_bench(a: argparse.Namespace) -> int:
     # medians over repeats
     res = {path: {p: {k: statistics.median(run[path][p][k] for run in runs)
                       for k in ("rtt_median_us", "rtt_p99_us", "msgs_s", "dropped")}
-                  for p in a.payloads} for path in ("raw", "sojourn")}
+                  for p in a.payloads} for path in PATHS}
     print()
     print(f"sojourn bus benchmark: {a.repeat} run(s){' (quick)' if a.quick else ''}, "
           f"{os.cpu_count()} CPUs, {time.monotonic() - t_start:.0f} s")
     print(f"latency: {a.n} round trips ({a.n_image} for image) after {a.warm} ({a.warm_image}) warm-up; "
           f"throughput: {a.window:g} s window after {a.warmup:g} s warm-up")
     print()
-    print(f"{'payload':<9}{'bytes':>9}  {'path':<8}{'rtt median':>12}{'rtt p99':>12}{'msgs/s':>10}{'MB/s':>9}")
+    print(f"{'payload':<9}{'bytes':>9}  {'path':<9}{'rtt median':>12}{'rtt p99':>12}{'msgs/s':>10}{'MB/s':>9}")
     for p in a.payloads:
-        for path in ("raw", "sojourn"):
+        for path in PATHS:
             r = res[path][p]
-            print(f"{p:<9}{sizes[p]:>9}  {path:<8}{_fmt_us(r['rtt_median_us']):>12}{_fmt_us(r['rtt_p99_us']):>12}"
+            print(f"{p:<9}{sizes[p]:>9}  {path:<9}{_fmt_us(r['rtt_median_us']):>12}{_fmt_us(r['rtt_p99_us']):>12}"
                   f"{r['msgs_s']:>10.0f}{r['msgs_s'] * sizes[p] / 1e6:>9.1f}")
     drops = {p: res["sojourn"][p]["dropped"] for p in a.payloads if res["sojourn"][p]["dropped"]}
     if drops:
         print(f"(sojourn sink's own queue dropped: {drops})")
     print()
-    print("ratios (sojourn / raw):")
+    print("ratios (sojourn / raw; goals against raw):")
     misses = 0
     for p in a.payloads:
         lat = res["sojourn"][p]["rtt_median_us"] / res["raw"][p]["rtt_median_us"]
@@ -519,7 +528,10 @@ def main_bench(a: argparse.Namespace) -> int:
             thr_ok = thr >= 0.5
             misses += not thr_ok
             line += f"  [goal >= 50%: {'PASS' if thr_ok else 'MISS'}]"
+        lat_read = res["sojourn"][p]["rtt_median_us"] / res["raw-read"][p]["rtt_median_us"]
+        thr_read = res["sojourn"][p]["msgs_s"] / max(res["raw-read"][p]["msgs_s"], 1e-9)
         print(line)
+        print(f"  {'':<7} vs raw-read: latency {lat_read:5.2f}x   throughput {thr_read:6.1%}")
     if a.repeat > 1:
         for i, run in enumerate(runs):
             print(f"  run {i + 1}: " + "  ".join(
@@ -544,7 +556,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--window", type=float, default=3.0, help="throughput window, seconds")
     # internal: children
     ap.add_argument("--role", choices=sorted(ROLES), help=argparse.SUPPRESS)
-    ap.add_argument("--path", choices=["raw", "sojourn"], help=argparse.SUPPRESS)
+    ap.add_argument("--path", choices=PATHS, help=argparse.SUPPRESS)
     ap.add_argument("--endpoint", help=argparse.SUPPRESS)
     ap.add_argument("--ns", help=argparse.SUPPRESS)
     ap.add_argument("--payload", help=argparse.SUPPRESS)

@@ -2,11 +2,12 @@
 
 Layout of one payload::
 
-    b"SJ" | version (u8) | 0 (u8) | table length (u32 LE) | fields length (u32 LE)
-          | table JSON | fields JSON | padding to 8 | array bytes (each 8-byte aligned)
+    b"SJ" | version (u8) | name length (u8) | table length (u32 LE) | fields length (u32 LE)
+          | type name | table JSON | fields JSON | padding to 8 | array bytes (each 8-byte aligned)
 
-The table is ``{"t": type name, "a": [[dtype, shape, offset], ...]}``; the fields are the
-message as pydantic JSON with each array replaced by ``{"$nd": index}``. pydantic writes and
+The table is ``[[dtype, shape, offset], ...]`` (empty, zero bytes, for a message without
+arrays); the fields are the message as pydantic JSON with each array replaced by
+``{"$nd": index}``. pydantic writes and
 parses the fields in one pass in Rust (the arrays go out of band through a serialization /
 validation context), and arrays are decoded without copying (``numpy.frombuffer``), so a
 640×360 float32 image costs one memory copy per hop instead of a trip through JSON text.
@@ -43,9 +44,10 @@ def encode(msg: Message) -> bytes:
     for arr in arrays:
         table.append((arr.dtype.str, arr.shape, offset))
         offset += -(-arr.nbytes // _ALIGN) * _ALIGN
-    head = to_json({"t": msg.__type_name__, "a": table})
-    parts = [_PREFIX.pack(MAGIC, VERSION, 0, len(head), len(fields)), head, fields,
-             _PADS[-(_PREFIX.size + len(head) + len(fields)) % _ALIGN]]
+    name = msg.__type_name__.encode()
+    head = to_json(table) if table else b""
+    parts = [_PREFIX.pack(MAGIC, VERSION, len(name), len(head), len(fields)), name, head, fields,
+             _PADS[-(_PREFIX.size + len(name) + len(head) + len(fields)) % _ALIGN]]
     for arr in arrays:
         parts.append(memoryview(arr).cast("B") if arr.ndim else arr.tobytes())
         parts.append(_PADS[-arr.nbytes % _ALIGN])
@@ -54,13 +56,12 @@ def encode(msg: Message) -> bytes:
 
 def peek_type(payload: bytes | memoryview) -> str:
     """The type name a payload claims, without validating it."""
-    return _table(payload)[0]["t"]
+    return _table(payload)[0]
 
 
 def decode(payload: bytes | memoryview, expected: type[Message] | None = None) -> Message:
     """Rebuild and validate a message. ``expected`` rejects payloads of another type."""
-    head, fields_at, fields_len = _table(payload)
-    name = head["t"]
+    name, table, fields_at, fields_len = _table(payload)
     try:
         if expected is not None:
             if name != expected.__type_name__:
@@ -71,7 +72,7 @@ def decode(payload: bytes | memoryview, expected: type[Message] | None = None) -
         body = fields_at + fields_len
         body += -body % _ALIGN
         arrays = []
-        for dtype, shape, offset in head["a"]:
+        for dtype, shape, offset in table:
             dt = np.dtype(dtype)
             count = math.prod(shape)
             if offset < 0 or count < 0 or body + offset + count * dt.itemsize > len(payload):
@@ -87,24 +88,27 @@ def decode(payload: bytes | memoryview, expected: type[Message] | None = None) -
         raise DecodeError(f"corrupt payload: {type(e).__name__}: {e}") from None
 
 
-def _table(payload: bytes | memoryview) -> tuple[dict, int, int]:
+def _table(payload: bytes | memoryview) -> tuple[str, list, int, int]:
+    """Type name, array table, and where the fields JSON starts and how long it is."""
     if len(payload) < _PREFIX.size:
         raise DecodeError(f"payload of {len(payload)} bytes is too short for a sojourn message")
-    magic, version, _, table_len, fields_len = _PREFIX.unpack_from(payload)
+    magic, version, name_len, table_len, fields_len = _PREFIX.unpack_from(payload)
     if magic != MAGIC:
         raise DecodeError("not a sojourn message (bad magic)")
     if version != VERSION:
         raise DecodeError(f"wire version {version}, this build reads {VERSION}")
-    fields_at = _PREFIX.size + table_len
+    table_at = _PREFIX.size + name_len
+    fields_at = table_at + table_len
     if fields_at + fields_len > len(payload):
         raise DecodeError("header runs past the end of the payload")
     try:
-        head = from_json(bytes(payload[_PREFIX.size:fields_at]))
-    except ValueError as e:
+        name = bytes(payload[_PREFIX.size:table_at]).decode()
+        table = from_json(bytes(payload[table_at:fields_at])) if table_len else []
+    except ValueError as e:  # UnicodeDecodeError is one
         raise DecodeError(f"corrupt header: {e}") from None
-    if not isinstance(head, dict) or not isinstance(head.get("t"), str) or not isinstance(head.get("a"), list):
+    if not name or not isinstance(table, list):
         raise DecodeError("corrupt header: no type name or array table")
-    return head, fields_at, fields_len
+    return name, table, fields_at, fields_len
 
 
 def _short(e: ValidationError) -> str:

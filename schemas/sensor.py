@@ -97,6 +97,16 @@ IMAGE_ENCODINGS: dict[str, tuple[str, int]] = {
 }
 
 
+def _fits(data: np.ndarray, dtype: np.dtype) -> bool:
+    """Whether ``data`` converts to ``dtype`` without changing a value's meaning."""
+    if dtype.kind == "f":
+        return data.dtype.kind in "biuf"
+    if data.dtype.kind not in "biu":
+        return False
+    info = np.iinfo(dtype)
+    return data.size == 0 or (int(data.min()) >= info.min and int(data.max()) <= info.max)
+
+
 class Image(Message):
     """An uncompressed image. ``data`` is H×W (one channel) or H×W×C with the dtype the
     ``encoding`` implies (ROS names: mono8, mono16, 16UC1, 32FC1, rgb8, bgr8, rgba8, ...).
@@ -115,6 +125,8 @@ class Image(Message):
             raise ValueError(f"unknown encoding {self.encoding!r}; known: {', '.join(IMAGE_ENCODINGS)}")
         dtype, channels = IMAGE_ENCODINGS[self.encoding]
         want = (self.height, self.width) if channels == 1 else (self.height, self.width, channels)
+        if self.data.dtype != np.dtype(dtype) and _fits(self.data, np.dtype(dtype)):
+            self.data = self.data.astype(dtype)  # plain JSON lists arrive as float64 / int64
         if self.data.shape != want or self.data.dtype != np.dtype(dtype):
             raise ValueError(f"{self.encoding} needs {dtype} data of shape {want}, got {self.data.dtype} {self.data.shape}")
         return self
