@@ -31,6 +31,7 @@ VERSION = 2
 _PREFIX = struct.Struct("<2sBBII")
 _ALIGN = 8
 _PADS = [b"\0" * n for n in range(_ALIGN)]
+_DTYPES: dict[str, np.dtype] = {}  # np.dtype() of a string costs about a microsecond
 
 
 class DecodeError(ValueError):
@@ -71,13 +72,14 @@ def decode(payload: bytes | memoryview, expected: type[Message] | None = None) -
             cls = message_type(name)
         body = fields_at + fields_len
         body += -body % _ALIGN
-        arrays = []
+        arrays, size = [], len(payload)
         for dtype, shape, offset in table:
-            dt = np.dtype(dtype)
+            dt = _DTYPES.get(dtype) or _dtype(dtype)
             count = math.prod(shape)
-            if offset < 0 or count < 0 or body + offset + count * dt.itemsize > len(payload):
+            if offset < 0 or count < 0 or body + offset + count * dt.itemsize > size:
                 raise DecodeError("array data runs past the end of the payload")
-            arrays.append(np.frombuffer(payload, dtype=dt, count=count, offset=body + offset).reshape(shape))
+            arr = np.frombuffer(payload, dtype=dt, count=count, offset=body + offset)
+            arrays.append(arr if len(shape) == 1 else arr.reshape(shape))
         return cls.model_validate_json(bytes(payload[fields_at:fields_at + fields_len]),
                                        context={WIRE_ARRAYS_IN: arrays})
     except DecodeError:
@@ -86,6 +88,13 @@ def decode(payload: bytes | memoryview, expected: type[Message] | None = None) -
         raise DecodeError(f"invalid {name}: {_short(e)}") from None
     except (KeyError, TypeError, ValueError, IndexError) as e:
         raise DecodeError(f"corrupt payload: {type(e).__name__}: {e}") from None
+
+
+def _dtype(name: str) -> np.dtype:
+    dt = np.dtype(name)
+    if len(_DTYPES) < 64:  # a peer sending odd dtype names must not grow the cache without bound
+        _DTYPES[name] = dt
+    return dt
 
 
 def _table(payload: bytes | memoryview) -> tuple[str, list, int, int]:

@@ -27,8 +27,14 @@ class ArraySpec:
     def __init__(self, dtype: str | None, shape: tuple[int | None, ...]):
         self.dtype = np.dtype(dtype) if dtype is not None else None
         self.shape = shape
+        self._fixed = [(i, d) for i, d in enumerate(shape) if d is not None]
 
     def validate(self, value: Any) -> np.ndarray:
+        # Fast path, the common case on receipt: already an array of the right dtype and rank.
+        if (isinstance(value, np.ndarray) and value.ndim == len(self.shape)
+                and (value.dtype == self.dtype if self.dtype is not None else value.dtype.kind in "biuf")
+                and all(value.shape[i] == d for i, d in self._fixed)):
+            return value
         arr = value if isinstance(value, np.ndarray) else np.asarray(value)
         if self.dtype is not None and arr.dtype != self.dtype:
             # Lists arrive as float64/int64 and empty lists as float64; accept any cast that
