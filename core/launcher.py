@@ -51,7 +51,6 @@ class _Child:
     proc: subprocess.Popen | None = None
     restarts: int = 0
     status: int | None = None
-    stopping: bool = False  # we asked it to stop
     restart_at: float | None = None
     stats: dict = field(default_factory=dict)
     threads: list[threading.Thread] = field(default_factory=list)
@@ -87,12 +86,12 @@ class Launcher:
 
     # -- life ------------------------------------------------------------------------------
     def run(self) -> int:
-        previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             self.session, endpoints = bus.open_router(self.spec.bus)
         except bus.BusError as e:
             self.say(f"error: {e}")
             return 2
+        previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         self.endpoint = _local_endpoint(endpoints)
         self.say(f"{self.spec.name}: bus on {', '.join(endpoints)}, namespace {self.spec.namespace!r}, "
                  f"{len(self.children)} plugins")
@@ -123,7 +122,7 @@ class Launcher:
                bus.ENV_NAMESPACE: self.spec.namespace}
         child.proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                       stderr=subprocess.PIPE, process_group=0, preexec_fn=_die_with_parent)
-        child.status, child.stopping, child.restart_at = None, False, None
+        child.status, child.restart_at = None, None
         color = _COLORS[self.children.index(child) % len(_COLORS)]
         child.threads = [threading.Thread(target=self._pump, args=(child, s, color), daemon=True)
                          for s in (child.proc.stdout, child.proc.stderr)]
@@ -215,7 +214,6 @@ class Launcher:
             if sig != signal.SIGINT:
                 self.say(f"sending {sig.name} to {', '.join(c.spec.name for c in running)}")
             for c in running:
-                c.stopping = True
                 try:
                     os.killpg(c.proc.pid, sig)
                 except ProcessLookupError:

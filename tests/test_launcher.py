@@ -343,3 +343,27 @@ def test_port_zero_and_nothing_listens_beyond_loopback(tmp_path, namespace):
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_record_info_and_replay_from_the_cli(graph, tmp_path):
+    proc, session, ns, endpoint = graph
+    out_file = tmp_path / "run.mcap"
+    out = sojourn("record", "**", "-n", ns, "--for", "2", "-o", str(out_file), "--connect", endpoint)
+    assert out.returncode == 0, out.stdout
+    info = sojourn("info", str(out_file))
+    assert info.returncode == 0
+    for key, schema in ((f"{ns}/scan", "foxglove.LaserScan"), (f"{ns}/tf", "foxglove.FrameTransforms"),
+                        (f"{ns}/odom", "foxglove.PoseInFrame"), (f"{ns}/tf_static", "foxglove.FrameTransforms")):
+        assert f"Topic: {key} " in info.stdout and schema in info.stdout, info.stdout
+    # Replayed into another namespace, the scans arrive typed, with the clock driven.
+    other = f"{ns}x"
+    scans = Collector(session, f"{other}/scan", LaserScan)
+    clocks = Collector(session, f"{other}/clock", Clock)
+    out = sojourn("replay", str(out_file), "--fast", "--remap-namespace", f"{ns}={other}", "--connect", endpoint)
+    assert out.returncode == 0, out.stdout
+    wait_for(lambda: len(scans) >= 20, timeout=10, what="replayed scans")
+    assert len(clocks) > 0 and all(len(s.ranges) == 180 for s in scans.items)
+    assert sojourn("info", str(tmp_path / "missing.mcap")).returncode == 2
+    (tmp_path / "junk.mcap").write_bytes(b"not an mcap file")
+    bad = sojourn("info", str(tmp_path / "junk.mcap"))
+    assert bad.returncode == 1 and "error" in bad.stdout and "Traceback" not in bad.stdout
