@@ -158,13 +158,13 @@ def _echo(a: argparse.Namespace) -> int:
     def on_sample(sample) -> None:
         try:
             msg = codec.decode(sample.payload.to_bytes())
-            text = _format_msg(msg.model_dump(), np, full=a.full)
+            kind, text = msg.__type_name__, _format_msg(msg.model_dump(), np, full=a.full)
         except codec.DecodeError as e:
-            text = f"<invalid message: {e}>"
+            kind, text = "?", f"<invalid message: {e}>"
         with lock:
             if done.is_set():
                 return
-            print(f"--- {sample.key_expr}  [{codec.peek_type(sample.payload.to_bytes()) if not text.startswith('<') else '?'}]\n{text}", flush=True)
+            print(f"--- {sample.key_expr}  [{kind}]\n{text}", flush=True)
             count[0] += 1
             if a.count and count[0] >= a.count:
                 done.set()

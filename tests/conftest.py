@@ -3,7 +3,6 @@ real `sojourn` processes."""
 
 from __future__ import annotations
 
-import itertools
 import os
 import subprocess
 import sys
@@ -69,9 +68,6 @@ def wait_for(predicate, timeout: float = 10.0, interval: float = 0.02, what: str
             return value
         time.sleep(interval)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
-_ports = itertools.count()
 
 
 @pytest.fixture

@@ -9,7 +9,7 @@ import time
 from pydantic import BaseModel, Field
 
 from sojourn.core.plugin import Input, Output, Plugin
-from sojourn.schemas import Header, LaserScan, Log, PoseStamped
+from sojourn.schemas import Header, LaserScan, PoseStamped
 
 
 class Relay(Plugin):
@@ -93,4 +93,4 @@ class Logger(Plugin):
         self.log.info("tick %d", self.n)
 
 
-__all__ = ["Crasher", "Logger", "Relay", "SlowSink", "Stubborn", "Ticker", "Log"]
+__all__ = ["Crasher", "Logger", "Relay", "SlowSink", "Stubborn", "Ticker"]
