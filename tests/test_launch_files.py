@@ -27,23 +27,19 @@ def test_syntax_error_names_file_and_line(tmp_path):
     assert "YAML syntax error" in str(e.value)
 
 
-def test_bad_field_and_bad_param_name_line_and_field(tmp_path):
+def test_misspelt_field_names_line_and_field(tmp_path):
     f = write_launch(tmp_path, """
         name: x
         plugins:
           - name: scanner
             plugin: synthetic_scan
-            params:
-              rate_hz: -1
-              beamz: 10
           - name: other
             plugin: synthetic_scan
             respwan: true
         """)
     with pytest.raises(LaunchError) as e:
         load_launch(f)
-    text = str(e.value)
-    assert f"{f}:10:5: plugins[1].respwan: Extra inputs are not permitted" in text
+    assert f"{f}:7:5: plugins[1].respwan: Extra inputs are not permitted" in str(e.value)
 
 
 def test_param_errors_point_at_the_param(tmp_path):

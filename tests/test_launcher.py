@@ -35,6 +35,13 @@ plugins:
 """
 
 
+def run_file(tmp_path, namespace: str, port: int | str, body: str):
+    """A launch file for this test's namespace and port; ``body`` holds the rest (plugins, ...)."""
+    import textwrap
+    return write_launch(tmp_path, f"namespace: {namespace}\nbus: {{listen: [tcp/127.0.0.1:{port}]}}\n"
+                        + textwrap.dedent(body).lstrip())
+
+
 def node_info(session: zenoh.Session, ns: str, name: str) -> dict:
     for r in session.get(bus.node_token_key(ns, name), timeout=2.0):
         if r.ok is not None:
@@ -158,9 +165,7 @@ def test_invalid_messages_are_dropped_counted_and_the_node_lives(graph):
 
 
 def test_crash_is_reported_with_its_status_and_fails_the_run(tmp_path, namespace, port):
-    f = write_launch(tmp_path, f"""
-        namespace: {namespace}
-        bus: {{listen: [tcp/127.0.0.1:{port}]}}
+    f = run_file(tmp_path, namespace, port, f"""
         plugins:
           - {{name: steady, plugin: fixture_plugins:Logger}}
           - name: crash
@@ -181,9 +186,7 @@ def test_crash_is_reported_with_its_status_and_fails_the_run(tmp_path, namespace
 
 
 def test_required_plugin_ends_the_run_and_respawn_restarts(tmp_path, namespace, port):
-    f = write_launch(tmp_path, f"""
-        namespace: {namespace}
-        bus: {{listen: [tcp/127.0.0.1:{port}]}}
+    f = run_file(tmp_path, namespace, port, f"""
         plugins:
           - {{name: steady, plugin: fixture_plugins:Logger}}
           - name: phoenix
@@ -206,9 +209,7 @@ def test_required_plugin_ends_the_run_and_respawn_restarts(tmp_path, namespace, 
 
 
 def test_stubborn_plugin_is_killed_and_reported(tmp_path, namespace, port):
-    f = write_launch(tmp_path, f"""
-        namespace: {namespace}
-        bus: {{listen: [tcp/127.0.0.1:{port}]}}
+    f = run_file(tmp_path, namespace, port, f"""
         sigint_timeout_s: 0.5
         sigterm_timeout_s: 0.5
         plugins:
@@ -220,9 +221,7 @@ def test_stubborn_plugin_is_killed_and_reported(tmp_path, namespace, port):
 
 
 def test_killed_launcher_leaves_no_orphans(tmp_path, namespace, port):
-    f = write_launch(tmp_path, f"""
-        namespace: {namespace}
-        bus: {{listen: [tcp/127.0.0.1:{port}]}}
+    f = run_file(tmp_path, namespace, port, f"""
         plugins:
           - {{name: a, plugin: fixture_plugins:Logger}}
           - {{name: b, plugin: fixture_plugins:Ticker}}
@@ -237,9 +236,7 @@ def test_killed_launcher_leaves_no_orphans(tmp_path, namespace, port):
 
 
 def test_keep_last_queue_drops_the_oldest_and_counts(tmp_path, namespace, port):
-    f = write_launch(tmp_path, f"""
-        namespace: {namespace}
-        bus: {{listen: [tcp/127.0.0.1:{port}]}}
+    f = run_file(tmp_path, namespace, port, f"""
         plugins:
           - {{name: sink, plugin: fixture_plugins:SlowSink, params: {{delay_s: 0.05}}}}
         """)
@@ -264,9 +261,7 @@ def test_keep_last_queue_drops_the_oldest_and_counts(tmp_path, namespace, port):
 
 
 def test_sim_clock_drives_timers_and_stamps(tmp_path, namespace, port):
-    f = write_launch(tmp_path, f"""
-        namespace: {namespace}
-        bus: {{listen: [tcp/127.0.0.1:{port}]}}
+    f = run_file(tmp_path, namespace, port, f"""
         clock: sim
         plugins:
           - {{name: ticker, plugin: fixture_plugins:Ticker, params: {{period_s: 1.0}}}}
@@ -314,9 +309,7 @@ def test_list_plugins_shows_descriptions():
 
 
 def test_port_zero_and_nothing_listens_beyond_loopback(tmp_path, namespace):
-    f = write_launch(tmp_path, f"""
-        namespace: {namespace}
-        bus: {{listen: [tcp/127.0.0.1:0]}}
+    f = run_file(tmp_path, namespace, 0, f"""
         plugins:
           - {{name: a, plugin: fixture_plugins:Ticker}}
           - {{name: b, plugin: fixture_plugins:Logger}}
