@@ -81,8 +81,7 @@ def graph(tmp_path, namespace, port):
     f = write_launch(tmp_path, GRAPH.format(ns=namespace, port=port))
     proc = start("launch", str(f))
     endpoint = f"tcp/127.0.0.1:{port}"
-    session = wait_for(lambda: _try_open(endpoint), timeout=15, what="the launcher's bus")
-    wait_for(lambda: len(_alive(session, namespace)) == 4, timeout=20, what="four nodes up")
+    session = joined(port, namespace, "tf", "scanner", "monitor", "relay")
     yield proc, session, namespace, endpoint
     session.close()
     if proc.poll() is None:
@@ -95,6 +94,13 @@ def _try_open(endpoint):
         return bus.open_peer(endpoint)
     except bus.BusError:
         return None
+
+
+def joined(port: int, namespace: str, *nodes: str) -> zenoh.Session:
+    """A peer session on a launcher's bus, once the named nodes are up."""
+    session = wait_for(lambda: _try_open(f"tcp/127.0.0.1:{port}"), timeout=15, what="the launcher's bus")
+    wait_for(lambda: set(nodes) <= _alive(session, namespace), timeout=15, what=f"{', '.join(nodes)} up")
+    return session
 
 
 def _alive(session, ns) -> set[str]:
@@ -242,8 +248,7 @@ def test_keep_last_queue_drops_the_oldest_and_counts(tmp_path, namespace, port):
         """)
     proc = start("launch", str(f))
     try:
-        session = wait_for(lambda: _try_open(f"tcp/127.0.0.1:{port}"), timeout=15, what="bus")
-        wait_for(lambda: "sink" in _alive(session, namespace), timeout=15, what="sink up")
+        session = joined(port, namespace, "sink")
         pub = session.declare_publisher(f"{namespace}/scan")
         wait_for(lambda: pub.matching_status.matching, timeout=5, what="the sink to match")
         scan = LaserScan(angle_min=0, angle_max=1, angle_increment=0.01, range_min=0, range_max=1, ranges=np.ones(101))
@@ -268,8 +273,7 @@ def test_sim_clock_drives_timers_and_stamps(tmp_path, namespace, port):
         """)
     proc = start("launch", str(f))
     try:
-        session = wait_for(lambda: _try_open(f"tcp/127.0.0.1:{port}"), timeout=15, what="bus")
-        wait_for(lambda: "ticker" in _alive(session, namespace), timeout=15, what="ticker up")
+        session = joined(port, namespace, "ticker")
         ticks = Collector(session, f"{namespace}/tick", PoseStamped)
         clock = session.declare_publisher(f"{namespace}/clock")
         wait_for(lambda: clock.matching_status.matching, timeout=5, what="the ticker to match")
