@@ -1,0 +1,86 @@
+"""Wheel odometry of the Sojourner-like rover: dead reckoning on its fixed middle wheels."""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import BaseModel, Field
+
+from sojourn.core.plugin import Input, Output, Plugin
+from sojourn.core.tf import to_msg
+from sojourn.core.transforms import RigidTransform
+from sojourn.plugins.sojourner import RoverGeometry
+from sojourn.plugins.wheel_odometry.odometry import DeadReckoning, NoiseModel, Update
+from sojourn.schemas import Header, JointState, Odometry, Pose, Quaternion, Twist, Vector3
+from sojourn.schemas.nav import PoseWithCovariance, TwistWithCovariance
+
+__all__ = ["DeadReckoning", "NoiseModel", "Update", "WheelOdometry"]
+
+_N = NoiseModel()
+
+
+class WheelOdometry(Plugin):
+    """Dead-reckoning odometry from the middle wheels' joint angles (thesis §3.1): odom and TF."""
+
+    class Params(BaseModel):
+        geometry: RoverGeometry = Field(default_factory=RoverGeometry, description="l3 and wheel_radius are used")
+        left_joint: str = Field("wheel_middle_left", description="joint name of the left fixed wheel")
+        right_joint: str = Field("wheel_middle_right", description="joint name of the right fixed wheel")
+        radius_scale: float = Field(1.0, gt=0, description="multiplies wheel_radius: models a calibration error")
+        distance_sigma: float = Field(_N.distance_sigma, ge=0, description="σ of distance after 1 m, m/√m")
+        turn_sigma: float = Field(_N.turn_sigma, ge=0, description="σ of heading after 1 rad turned, rad/√rad")
+        drift_sigma: float = Field(_N.drift_sigma, ge=0, description="σ of heading after 1 m driven, rad/√m")
+        linear_sigma: float = Field(_N.linear_sigma, ge=0, description="σ of vx and vy, m/s")
+        angular_sigma: float = Field(_N.angular_sigma, ge=0, description="σ of ωz, rad/s")
+        odom_frame: str = "odom"
+        base_frame: str = "base_link"
+        publish_tf: bool = Field(True, description="also broadcast odom → base_link")
+
+    # Every sample moves the estimate, so none may be dropped while the handler is busy.
+    inputs = {"joint_states": Input(JointState, queue=100)}
+    outputs = {"odom": Output(Odometry)}
+
+    def on_start(self) -> None:
+        p = self.params
+        noise = NoiseModel(p.distance_sigma, p.turn_sigma, p.drift_sigma, p.linear_sigma, p.angular_sigma)
+        self.odometry = DeadReckoning(p.geometry, p.radius_scale, noise)
+        self.twist_cov = self.odometry.twist_covariance()
+        self.warned = False
+
+    def on_joint_states(self, msg: JointState) -> None:
+        p = self.params
+        angles = self.wheel_angles(msg)
+        if angles is None:
+            if not self.warned:
+                self.warned = True
+                self.log.warning("ignoring joint states without finite positions of %s and %s (said once)",
+                                 p.left_joint, p.right_joint)
+            return
+        stamp = msg.header.stamp or self.now()   # 0 is an unset stamp
+        result = self.odometry.update(*angles, stamp)
+        if result is Update.STALE:
+            return
+        if result is Update.RESET:
+            self.log.warning("joint state time went backwards: odometry restarts at the origin")
+        self.send(stamp)
+
+    def wheel_angles(self, msg: JointState) -> tuple[float, float] | None:
+        p = self.params
+        try:
+            left = float(msg.position[msg.name.index(p.left_joint)])
+            right = float(msg.position[msg.name.index(p.right_joint)])
+        except (ValueError, IndexError):   # a name absent, or no positions at all
+            return None
+        return (left, right) if math.isfinite(left) and math.isfinite(right) else None
+
+    def send(self, stamp: int) -> None:
+        p, o = self.params, self.odometry
+        if p.publish_tf:
+            base = RigidTransform.from_pose2d(o.x, o.y, o.yaw)
+            self.send_transforms([to_msg(p.odom_frame, p.base_frame, stamp, base)])
+        self.publish("odom", Odometry(
+            header=Header(stamp=stamp, frame_id=p.odom_frame), child_frame_id=p.base_frame,
+            pose=PoseWithCovariance(pose=Pose(position=Vector3(x=o.x, y=o.y), orientation=Quaternion.from_yaw(o.yaw)),
+                                    covariance=o.pose_covariance()),
+            twist=TwistWithCovariance(twist=Twist(linear=Vector3(x=o.v), angular=Vector3(z=o.omega)),
+                                      covariance=self.twist_cov)))
