@@ -146,7 +146,46 @@ def cmd_topic(a: argparse.Namespace) -> int:
         return 0
     if a.key is None:
         return _fail(f"topic {a.action} needs a KEY")
-    return (_echo if a.action == "echo" else _hz)(a)
+    return {"echo": _echo, "hz": _hz, "pub": _pub}[a.action](a)
+
+
+def _pub(a: argparse.Namespace) -> int:
+    """Like `rostopic pub`: a message given as YAML, once or at a rate."""
+    import yaml
+    from pydantic import ValidationError
+    from sojourn.core import codec
+    from sojourn.core.message import message_type
+    from sojourn.core.params import format_validation_error
+    if a.type is None:
+        return _fail("usage: sojourn topic pub KEY TYPE [YAML] [--rate HZ] [--count N]")
+    try:
+        cls = message_type(a.type if "/" in a.type else f"sojourn/{a.type}")
+        fields = yaml.safe_load(a.yaml or "{}") or {}
+        msg = cls.model_validate(fields)
+    except KeyError as e:
+        return _fail(str(e.args[0]))
+    except yaml.YAMLError as e:
+        return _fail(f"bad YAML: {e}")
+    except ValidationError as e:
+        return _fail(f"bad {a.type}:\n{format_validation_error(e)}")
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    count = a.count or (0 if a.rate else 1)
+    with _session(a) as session:
+        pub = session.declare_publisher(a.key)
+        deadline = time.monotonic() + 2.0  # like rostopic: give subscribers a moment to match
+        while not pub.matching_status.matching and time.monotonic() < deadline and not stop.is_set():
+            time.sleep(0.01)
+        sent = 0
+        while not stop.is_set() and (count == 0 or sent < count):
+            pub.put(codec.encode(msg))
+            sent += 1
+            if a.rate and (count == 0 or sent < count):
+                stop.wait(1.0 / a.rate)
+        time.sleep(0.1)  # let the last one leave before the session closes
+    print(f"published {sent} {cls.__type_name__} on {a.key}")
+    return 0
 
 
 def _echo(a: argparse.Namespace) -> int:
@@ -362,9 +401,12 @@ def build_parser() -> argparse.ArgumentParser:
     n.set_defaults(func=cmd_node)
 
     t = sub.add_parser("topic", help="list keys, print messages, measure rates")
-    t.add_argument("action", choices=["list", "echo", "hz"])
+    t.add_argument("action", choices=["list", "echo", "hz", "pub"])
     t.add_argument("key", nargs="?", help="full key or key expression, e.g. demo/scan")
-    t.add_argument("-c", "--count", type=int, default=0, help="echo: stop after N messages")
+    t.add_argument("type", nargs="?", help="pub: message type, e.g. Twist or sojourn/Twist")
+    t.add_argument("yaml", nargs="?", help="pub: the message as YAML, e.g. '{linear: {x: 0.1}}'")
+    t.add_argument("-r", "--rate", type=float, default=0, help="pub: repeat at this rate (Hz)")
+    t.add_argument("-c", "--count", type=int, default=0, help="echo: stop after N messages; pub: send N")
     t.add_argument("--full", action="store_true", help="echo: print whole arrays")
     t.add_argument("--window", type=int, default=1000, help="hz: messages in the statistics window")
     t.add_argument("--timeout", type=float, default=0, help="stop after this many seconds")

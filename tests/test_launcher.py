@@ -364,3 +364,16 @@ def test_record_info_and_replay_from_the_cli(graph, tmp_path):
     (tmp_path / "junk.mcap").write_bytes(b"not an mcap file")
     bad = sojourn("info", str(tmp_path / "junk.mcap"))
     assert bad.returncode == 1 and "error" in bad.stdout and "Traceback" not in bad.stdout
+
+
+def test_topic_pub_reaches_a_plugin(graph):
+    proc, session, ns, endpoint = graph
+    relayed = Collector(session, f"{ns}/relayed/scan", LaserScan)
+    wait_for(lambda: len(relayed) > 0, timeout=10, what="the relay")
+    scan_yaml = "{header: {frame_id: typed}, angle_min: 0, angle_max: 1, angle_increment: 0.5, range_min: 0, range_max: 9, ranges: [1, 2, 3]}"
+    out = sojourn("topic", "pub", f"{ns}/scan", "LaserScan", scan_yaml, "-c", "3", "-r", "20", "--connect", endpoint)
+    assert out.returncode == 0 and "published 3 sojourn/LaserScan" in out.stdout, out.stdout
+    wait_for(lambda: sum(m.header.frame_id == "typed" for m in list(relayed.items)) == 3, timeout=5,
+             what="three published scans relayed")
+    bad = sojourn("topic", "pub", f"{ns}/scan", "LaserScan", "{ranges: [1]}", "--connect", endpoint)
+    assert bad.returncode == 2 and "angle_min" in bad.stdout and "Field required" in bad.stdout
