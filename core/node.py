@@ -83,7 +83,9 @@ class _Subscription:
         now = time.monotonic()
         if now - self._last_drop_log > _RATE_LIMIT_S:
             self._last_drop_log = now
-            self.rt.log.warning("input %r (%s) fell behind: dropping the oldest messages (%d so far; queue %d)",
+            # A keep-last-1 input asked for only the newest message: its drops are by design.
+            log = self.rt.log.debug if self.buffer.maxlen == 1 else self.rt.log.warning
+            log("input %r (%s) fell behind: dropping the oldest messages (%d so far; queue %d)",
                                 self.name, self.key, self.dropped, self.buffer.maxlen)
 
     def stats(self) -> dict[str, Any]:

@@ -1,0 +1,181 @@
+"""The rover simulator: a DART world with the Sojourner-like rover (``rover.urdf``) on Martian ground.
+
+It is the source of simulated time: it runs on the wall clock, steps the physics at a fixed step,
+paces itself against wall time by ``real_time_factor`` and publishes ``Clock`` messages on
+``clock`` for every node launched with ``clock: sim``. It drives the wheels from ``drive``
+(DriveCommand: six wheel velocities, four steering angles) and publishes, stamped in sim time,
+the ground truth of base_link in the world (Odometry, and the world → base_link transform), the
+rover's link transforms below base_link, and the joint states (wheel angles and velocities,
+steering angles) that the wheel odometry reads.
+
+Not done yet (see issue 3): the lockstep mode, in which the simulator would wait for each
+sensor's sample before stepping past its time; wheel slip/soil models beyond Coulomb friction.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+from sojourn.core.plugin import Input, Output, Plugin
+from sojourn.core.tf import to_msg
+from sojourn.core.transforms import RigidTransform
+from sojourn.plugins.sim.physics import MARS_GRAVITY, URDF, GroundTruth, RoverPhysics
+from sojourn.plugins.sojourner import DriveCommand
+from sojourn.schemas import Clock, Header, JointState, Odometry, Pose, Quaternion, Twist, Vector3
+from sojourn.schemas.nav import PoseWithCovariance, TwistWithCovariance
+
+__all__ = ["GroundTruth", "RoverPhysics", "Sim", "StaticMesh"]
+
+_MAX_BEHIND_NS = 250_000_000   # further behind the wall clock than this (sim ns), stop catching up
+
+
+class StaticMesh(BaseModel):
+    """A static triangle mesh (OBJ, STL, …) added to the world, such as a rock."""
+
+    path: str = Field(description="mesh file; relative paths are relative to the working directory")
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class Sim(Plugin):
+    """DART simulator of the six-wheel rover: clock, ground truth, joint states and TF from drive commands."""
+
+    class Params(BaseModel):
+        step_s: float = Field(0.001, gt=0, le=0.05, description="physics time step, s")
+        real_time_factor: float = Field(1.0, description="sim seconds per wall second; 0 or negative: "
+                                                         "as fast as possible")
+        gravity: tuple[float, float, float] = Field(MARS_GRAVITY, description="m/s², world frame")
+        friction: float = Field(1.0, ge=0, description="Coulomb friction coefficient μ of wheels and ground")
+        publish_hz: float = Field(50.0, gt=0, description="ground truth, joint states and TF per sim second")
+        clock_hz: float = Field(100.0, gt=0, description="Clock messages per sim second")
+        start_x: float = Field(0.0, description="base_link's start position in the world, m")
+        start_y: float = 0.0
+        start_yaw: float = Field(0.0, description="rad")
+        world_frame: str = "world"
+        base_frame: str = "base_link"
+        publish_link_tf: bool = Field(True, description="also broadcast the rover's links below base_link")
+        collision_detector: Literal["ode", "bullet", "fcl"] = Field("ode", description="DART's contact backend")
+        urdf: str = Field("", description="the rover's URDF; empty: the packaged rover.urdf")
+        static_meshes: list[StaticMesh] = Field(default_factory=list,
+                                                description="extra static meshes (rocks) in world coordinates")
+
+    inputs = {"drive": Input(DriveCommand, queue=1)}   # only the newest command matters
+    outputs = {"clock": Output(Clock), "ground_truth": Output(Odometry), "joint_states": Output(JointState)}
+
+    def on_start(self) -> None:
+        p = self.params
+        self.physics = RoverPhysics(step_s=p.step_s, gravity=p.gravity, friction=p.friction,
+                                    start=(p.start_x, p.start_y, p.start_yaw), urdf=p.urdf or URDF,
+                                    detector=p.collision_detector)
+        for mesh in p.static_meshes:
+            self.physics.add_static_mesh(mesh.path, xyz=mesh.xyz, rpy=mesh.rpy)
+        self.step_ns = round(p.step_s * 1e9)
+        self.steps = 0
+        self.publish_every = max(1, round(1.0 / (p.publish_hz * p.step_s)))
+        self.clock_every = max(1, round(1.0 / (p.clock_hz * p.step_s)))
+        if p.publish_link_tf:
+            self.send_transforms(self._link_transforms(static=True, stamp=0), static=True)
+        self._command: tuple[np.ndarray, np.ndarray] | None = None
+        self._error: BaseException | None = None
+        self._stop = threading.Event()
+        self.log.info("sim up: step %.4f s, real-time factor %s, gravity %s, μ %.2f, %s, %d static meshes",
+                      p.step_s, p.real_time_factor if p.real_time_factor > 0 else "max", p.gravity,
+                      p.friction, p.collision_detector, len(p.static_meshes))
+        # The physics runs on its own thread, paced by the wall clock: the simulator is the source
+        # of sim time, so it must not wait on the node's clock (which a launch file's `clock: sim`
+        # points at the simulator's own Clock messages).
+        self._thread = threading.Thread(target=self._run, name="sim-physics", daemon=True)
+        self._thread.start()
+
+    def on_stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+        if self._error is not None:
+            raise RuntimeError("the physics loop failed") from self._error
+
+    def on_drive(self, msg: DriveCommand) -> None:
+        if not (np.all(np.isfinite(msg.wheel_velocity)) and np.all(np.isfinite(msg.steering_angle))):
+            self.log.warning("ignored a drive command with non-finite values")
+            return
+        self._command = (np.array(msg.wheel_velocity, dtype=float), np.array(msg.steering_angle, dtype=float))
+
+    # -- stepping (the physics thread) -----------------------------------------------------------
+    def sim_ns(self) -> int:
+        return self.steps * self.step_ns
+
+    def _run(self) -> None:
+        try:
+            self._loop()
+        except BaseException as e:  # noqa: BLE001 - reported by on_stop, which fails the node
+            self._error = e
+            self.log.exception("the physics loop failed")
+            request_stop = getattr(self._rt, "request_stop", None)
+            if request_stop is not None:
+                request_stop()
+
+    def _loop(self) -> None:
+        rtf = self.params.real_time_factor
+        wall0, steps0 = time.monotonic(), self.steps
+        behind_logged = False
+        while not self._stop.is_set():
+            if rtf > 0:
+                elapsed = time.monotonic() - wall0
+                todo = int(elapsed * rtf * 1e9 // self.step_ns) - (self.steps - steps0)
+                if todo <= 0:
+                    due = (self.steps + 1 - steps0) * self.step_ns / 1e9 / rtf
+                    self._stop.wait(max(due - elapsed, 0.0005))
+                    continue
+                if todo * self.step_ns > _MAX_BEHIND_NS * max(rtf, 1.0):
+                    # Slower than asked: keep the pace from here on instead of racing to catch up.
+                    wall0, steps0, todo = time.monotonic(), self.steps, 1
+                    if not behind_logged:
+                        behind_logged = True
+                        self.log.warning("physics is slower than real_time_factor %.2f: it runs as fast as "
+                                         "it can (said once)", rtf)
+            else:
+                todo = 100
+            for _ in range(min(todo, 100)):
+                self.step_once()
+
+    def step_once(self) -> None:
+        command, self._command = self._command, None
+        if command is not None:
+            self.physics.command(*command)
+        self.physics.step()
+        self.steps += 1
+        if self.steps % self.clock_every == 0:
+            self.publish("clock", Clock(clock=self.sim_ns()))
+        if self.steps % self.publish_every == 0:
+            self.publish_state()
+
+    def publish_state(self) -> None:
+        p, stamp = self.params, self.sim_ns()
+        gt = self.physics.ground_truth()
+        x, y, z = (float(v) for v in gt.position)
+        qx, qy, qz, qw = (float(v) for v in gt.quaternion)
+        pose = Pose(position=Vector3(x=x, y=y, z=z), orientation=Quaternion(x=qx, y=qy, z=qz, w=qw))
+        twist = Twist(linear=Vector3(x=float(gt.linear[0]), y=float(gt.linear[1]), z=float(gt.linear[2])),
+                      angular=Vector3(x=float(gt.angular[0]), y=float(gt.angular[1]), z=float(gt.angular[2])))
+        self.publish("ground_truth", Odometry(header=Header(stamp=stamp, frame_id=p.world_frame),
+                                              child_frame_id=p.base_frame,
+                                              pose=PoseWithCovariance(pose=pose),
+                                              twist=TwistWithCovariance(twist=twist)))
+        names, position, velocity = self.physics.joint_states()
+        self.publish("joint_states", JointState(header=Header(stamp=stamp, frame_id=p.base_frame), name=names,
+                                                position=position, velocity=velocity))
+        base = RigidTransform(gt.position, gt.quaternion)
+        transforms = [to_msg(p.world_frame, p.base_frame, stamp, base)]
+        if p.publish_link_tf:
+            transforms += self._link_transforms(static=False, stamp=stamp)
+        self.send_transforms(transforms)
+
+    # -- the rover's links ------------------------------------------------------------------
+    def _link_transforms(self, static: bool, stamp: int) -> list:
+        base = self.params.base_frame
+        return [to_msg(base if parent == "base_link" else parent, child, stamp, RigidTransform(t, q))
+                for parent, child, t, q in self.physics.link_transforms(welded=static)]
