@@ -29,17 +29,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from sojourn.core import bus, registry
+from sojourn.core.config import ConfigError, Loc, Positions, load_yaml
 from sojourn.core.bus import DEFAULT_NAMESPACE, BusConfig, check_name
 from sojourn.core.params import apply_assignments
 
-Loc = tuple  # a path into the document: ("plugins", 0, "params", "rate_hz")
 
 
-class LaunchError(ValueError):
+class LaunchError(ConfigError):
     """A launch file that cannot be used; the message has one ``file:line:col: field: reason`` per problem."""
 
 
@@ -53,6 +52,8 @@ class PluginSpec(BaseModel):
     respawn: bool = Field(False, description="restart the plugin when it exits")
     respawn_delay_s: float = Field(1.0, ge=0, description="wait before a restart")
     required: bool = Field(False, description="when it exits, the whole run ends")
+    clock: Literal["wall", "sim"] | None = Field(None, description="this plugin's clock, if not the run's "
+                                                 "(a simulator that is the source of sim time runs on wall time)")
 
     @field_validator("name")
     @classmethod
@@ -101,78 +102,12 @@ class Launch:
     sources: dict[str, str] = field(default_factory=dict)  # plugin name -> "file:line"
 
 
-# -- YAML with positions -------------------------------------------------------------------
-
-def _load_yaml(path: Path) -> tuple[Any, dict[Loc, tuple[int, int]]]:
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise LaunchError(f"{path}: cannot read launch file: {e.strerror}") from None
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.MarkedYAMLError as e:
-        mark = e.problem_mark or e.context_mark
-        where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else str(path)
-        raise LaunchError(f"{where}: YAML syntax error: {e.problem or e.context}") from None
-    locs: dict[Loc, tuple[int, int]] = {}
-    constructor = yaml.SafeLoader("")
-
-    def build(node: yaml.Node, loc: Loc) -> Any:
-        locs.setdefault(loc, (node.start_mark.line + 1, node.start_mark.column + 1))
-        if isinstance(node, yaml.MappingNode):
-            out: dict[Any, Any] = {}
-            for key_node, value_node in node.value:
-                key = constructor.construct_object(key_node)
-                if key in out:
-                    raise LaunchError(f"{path}:{key_node.start_mark.line + 1}:{key_node.start_mark.column + 1}: "
-                                      f"{_fmt(loc + (key,))}: duplicate key")
-                # A field's position is its key's: that is where a misspelt or bad field is.
-                locs[loc + (key,)] = (key_node.start_mark.line + 1, key_node.start_mark.column + 1)
-                out[key] = build(value_node, loc + (key,))
-            return out
-        if isinstance(node, yaml.SequenceNode):
-            return [build(item, loc + (i,)) for i, item in enumerate(node.value)]
-        return constructor.construct_object(node)
-
-    data = build(root, ()) if root is not None else {}
-    if not isinstance(data, dict):
-        raise LaunchError(f"{path}:1:1: a launch file is a mapping (name, namespace, plugins, ...)")
-    return data, locs
-
-
-def _fmt(loc: Loc) -> str:
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out or "(file)"
-
-
-class _Where:
-    """Maps document paths back to file positions, across included files."""
-
-    def __init__(self) -> None:
-        self.entries: dict[Loc, tuple[Path, int, int]] = {}
-
-    def add(self, path: Path, locs: dict[Loc, tuple[int, int]], remap=lambda loc: loc) -> None:
-        for loc, (line, col) in locs.items():
-            new = remap(loc)
-            if new is not None:
-                self.entries[new] = (path, line, col)
-
-    def error(self, loc: Loc, msg: str) -> str:
-        for n in range(len(loc), -1, -1):
-            if loc[:n] in self.entries:
-                path, line, col = self.entries[loc[:n]]
-                return f"{path}:{line}:{col}: {_fmt(loc)}: {msg}"
-        return f"{_fmt(loc)}: {msg}"
-
-
 # -- substitution ----------------------------------------------------------------------------
 
 _VAR = re.compile(r"\$\{([^}]*)\}")
 
 
-def _substitute(value: Any, args: dict[str, Any], file_dir: Path, loc: Loc, where: _Where) -> Any:
+def _substitute(value: Any, args: dict[str, Any], file_dir: Path, loc: Loc, where: Positions) -> Any:
     if isinstance(value, dict):
         return {k: _substitute(v, args, file_dir, loc + (k,), where) for k, v in value.items()}
     if isinstance(value, list):
@@ -209,7 +144,7 @@ def load_launch(path: str | Path, args: dict[str, Any] | None = None, overrides:
     """Load, merge includes, substitute ``${...}``, apply ``--set plugin.param=value`` overrides,
     and validate everything (the launch schema and each plugin's Params)."""
     path = Path(path).resolve()
-    where = _Where()
+    where = Positions()
     spec, sources = _load_tree(path, dict(args or {}), where, stack=())
     for text in overrides or []:
         name, _, rest = text.partition(".")
@@ -223,12 +158,15 @@ def load_launch(path: str | Path, args: dict[str, Any] | None = None, overrides:
     return Launch(spec=spec, path=path, sources=sources)
 
 
-def _load_tree(path: Path, args: dict[str, Any], where: _Where, stack: tuple[Path, ...]) -> tuple[LaunchFile, dict[str, str]]:
+def _load_tree(path: Path, args: dict[str, Any], where: Positions, stack: tuple[Path, ...]) -> tuple[LaunchFile, dict[str, str]]:
     if path in stack:
         raise LaunchError(f"{path}: include cycle: {' -> '.join(str(p) for p in stack + (path,))}")
-    data, locs = _load_yaml(path)
+    try:
+        data, locs = load_yaml(path, "launch")
+    except ConfigError as e:
+        raise LaunchError(str(e)) from None
     offset = len([loc for loc in where.entries if len(loc) == 2 and loc[0] == "plugins"])
-    local = _Where()
+    local = Positions()
     local.add(path, locs)
     declared = data.get("args") if isinstance(data.get("args"), dict) else {}
     merged_args = {**declared, **args}
@@ -236,7 +174,7 @@ def _load_tree(path: Path, args: dict[str, Any], where: _Where, stack: tuple[Pat
     try:
         spec = LaunchFile.model_validate(data)
     except ValidationError as e:
-        raise LaunchError("\n".join(local.error(tuple(err["loc"]), err["msg"]) for err in e.errors())) from None
+        raise LaunchError(local.errors(e)) from None
     where.add(path, locs, lambda loc: ("plugins", loc[1] + offset) + loc[2:] if loc[:1] == ("plugins",) and len(loc) > 1 else (loc if not stack else None))
     sources = {p.name: f"{path}:{locs.get(('plugins', i), (0, 0))[0]}" for i, p in enumerate(spec.plugins)}
     for i, inc in enumerate(spec.include):
@@ -255,7 +193,7 @@ def _load_tree(path: Path, args: dict[str, Any], where: _Where, stack: tuple[Pat
     return spec, sources
 
 
-def _check_params(spec: LaunchFile, where: _Where) -> None:
+def _check_params(spec: LaunchFile, where: Positions) -> None:
     problems = []
     for i, p in enumerate(spec.plugins):
         try:

@@ -116,7 +116,7 @@ class Launcher:
     def _start(self, child: _Child) -> None:
         spec = child.spec
         cmd = [sys.executable, "-m", "sojourn.core.cli", "run", spec.plugin, "--name", spec.name,
-               "--namespace", self.spec.namespace, "--connect", self.endpoint, "--clock", self.spec.clock,
+               "--namespace", self.spec.namespace, "--connect", self.endpoint, "--clock", spec.clock or self.spec.clock,
                "--params-json", json.dumps(spec.params), "--remap-json", json.dumps(spec.remap)]
         env = {**os.environ, **spec.env, "PYTHONUNBUFFERED": "1", bus.ENV_ENDPOINT: self.endpoint,
                bus.ENV_NAMESPACE: self.spec.namespace}

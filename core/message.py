@@ -135,7 +135,7 @@ def _equal(a: Any, b: Any) -> bool:
 
 def message_type(name: str) -> type[Message]:
     """The message class registered under ``name``; raises KeyError naming the known types."""
-    _load_builtin_types()
+    _load_types()
     try:
         return _REGISTRY[name]
     except KeyError:
@@ -143,9 +143,26 @@ def message_type(name: str) -> type[Message]:
 
 
 def message_types() -> dict[str, type[Message]]:
-    _load_builtin_types()
+    _load_types()
     return dict(sorted(_REGISTRY.items()))
 
 
-def _load_builtin_types() -> None:
+_loaded = False
+
+
+def _load_types() -> None:
+    """Import the standard types and every module a package lists in the ``sojourn.messages``
+    entry-point group, so that any process (a recorder, `topic echo`) knows them by name."""
+    global _loaded
+    if _loaded:
+        return
+    _loaded = True
+    import logging
+    from importlib.metadata import entry_points
+
     import sojourn.schemas  # noqa: F401  (registers the standard types on import)
+    for ep in entry_points(group="sojourn.messages"):
+        try:
+            ep.load()
+        except Exception as e:  # a broken third-party package must not hide the other types
+            logging.getLogger("sojourn.message").warning("cannot load message types %s (%s): %s", ep.name, ep.value, e)

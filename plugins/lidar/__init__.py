@@ -1,0 +1,90 @@
+"""A simulated RPLiDAR A1 (thesis §6.3.3): a planar scanner ray cast into the Martian world.
+
+It depends on nothing of the simulator but TF and the clock: at each sample time it looks up the
+rover's ground-truth pose (``world_frame`` → ``base_frame``, which the simulator broadcasts), casts
+its beams from ``lidar_link`` into the world's meshes (the ones the simulator collides with), adds
+Gaussian noise and publishes a LaserScan. A real driver publishing the same scan in the same frame
+replaces it without a change elsewhere.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+from sojourn.core.plugin import Output, Plugin
+from sojourn.core.tf import to_msg
+from sojourn.core.tf_buffer import TransformError
+from sojourn.core.transforms import RigidTransform, quat_from_rpy
+from sojourn.plugins.mars_world import DEFAULT_WORLD, build_meshes, load_world, raycasting_scene
+from sojourn.schemas import Header, LaserScan
+
+
+def cast_scan(scene, world_from_sensor: RigidTransform, bearings: np.ndarray) -> np.ndarray:
+    """Distance along each beam (bearing about the sensor's z, in its x-y plane) to the first
+    surface; inf where nothing is hit. ``scene`` is an open3d RaycastingScene."""
+    import open3d as o3d
+
+    directions = np.column_stack([np.cos(bearings), np.sin(bearings), np.zeros_like(bearings)])
+    directions = world_from_sensor.apply(directions) - world_from_sensor.translation  # rotate only
+    rays = np.hstack([np.broadcast_to(world_from_sensor.translation, directions.shape), directions])
+    return scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy().astype(np.float64)
+
+
+class Lidar(Plugin):
+    """Simulated RPLiDAR A1 in the mars_world meshes, following the rover's ground truth on TF."""
+
+    class Params(BaseModel):
+        world: str = Field(str(DEFAULT_WORLD), description="world YAML file (the simulator's)")
+        rate_hz: float = Field(10.0, gt=0, le=10, description="scans per second; the A1 spins at 5-10 Hz")
+        samples: int = Field(1000, ge=2, le=100_000, description="beams over the field of view")
+        fov_deg: float = Field(180.0, gt=0, le=360, description="field of view, centred on the x axis")
+        range_min: float = Field(0.15, ge=0, description="m; nearer returns read -inf (REP-117)")
+        range_max: float = Field(12.0, gt=0, description="m; farther or no return reads inf")
+        noise_sigma: float = Field(0.01, ge=0, description="Gaussian range noise, m")
+        seed: int = Field(0, description="noise seed: the same seed gives the same noise")
+        mount_xyz: tuple[float, float, float] = Field((0.24, 0.0, 0.22), description="lidar_link in base_link, m "
+                                                      "(on top of rover.urdf's sensor_mount)")
+        mount_rpy: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="rad")
+        world_frame: str = Field("world", description="frame of the meshes and of the ground truth")
+        base_frame: str = "base_link"
+        frame_id: str = "lidar_link"
+        tf_timeout_s: float = Field(0.05, ge=0, description="wall time to wait for the pose at a sample's stamp")
+
+    outputs = {"scan": Output(LaserScan)}
+
+    def on_start(self) -> None:
+        p = self.params
+        self.scene = raycasting_scene(build_meshes(load_world(p.world)))
+        self.rng = np.random.default_rng(p.seed)
+        half = math.radians(p.fov_deg) / 2
+        self.bearings = np.linspace(-half, half, p.samples, endpoint=p.fov_deg < 360)
+        self.mount = RigidTransform(np.array(p.mount_xyz), quat_from_rpy(*p.mount_rpy))
+        self.send_transforms([to_msg(p.base_frame, p.frame_id, self.now(), self.mount)], static=True)
+        self.tf  # start listening now: a listener's first catch-up with the tree takes a moment
+        self.skipped = 0
+        self.every(1.0 / p.rate_hz, self.sample)
+
+    def sample(self) -> None:
+        p, stamp = self.params, self.now()
+        try:
+            # The ground truth at the sample's stamp: it may arrive a moment after the clock does.
+            base = self.tf.lookup(p.world_frame, p.base_frame, stamp, timeout_s=p.tf_timeout_s)
+        except TransformError as e:
+            if self.skipped == 0:
+                self.log.warning("no %s pose in %s yet, skipping scans until there is: %s",
+                                 p.base_frame, p.world_frame, e)
+            self.skipped += 1
+            return
+        ranges = cast_scan(self.scene, base @ self.mount, self.bearings)
+        if p.noise_sigma:
+            ranges += self.rng.normal(0.0, p.noise_sigma, ranges.shape)
+        ranges[ranges > p.range_max] = np.inf
+        ranges[ranges < p.range_min] = -np.inf
+        self.publish("scan", LaserScan(
+            header=Header(stamp=stamp, frame_id=p.frame_id), angle_min=float(self.bearings[0]),
+            angle_max=float(self.bearings[-1]), angle_increment=float(self.bearings[1] - self.bearings[0]),
+            scan_time=1.0 / p.rate_hz, range_min=p.range_min, range_max=p.range_max,
+            ranges=ranges.astype(np.float32)))
