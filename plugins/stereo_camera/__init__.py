@@ -1,0 +1,198 @@
+"""A simulated RealSense T265-like stereo pair (thesis §6.3.4): two grey pinhole cameras 64 mm
+apart, rendered by ray casting into the Martian world.
+
+Each pixel's ray is cast into the world's meshes (the ones the simulator collides with, through
+``sojourn.plugins.depth_camera.cast_pinhole``); a hit's grey level is a world-fixed procedural
+albedo (a few octaves of value noise on the hit point's world coordinates, so features stay put
+on the ground and rocks and can be tracked from frame to frame and from one eye to the other)
+times Lambertian sun shading with the hit triangle's normal, plus an ambient term; what no ray
+hits is a flat sky level. The images are undistorted pinhole (the thesis ignores the T265's
+fisheye distortion too), with a narrower default field of view than its 163°.
+
+Frames (static, REP-105): ``base_link`` → ``stereo_camera_link`` (x forward, z up, centred
+between the eyes, pitched down by ``tilt_deg``) → ``stereo_left_link`` / ``stereo_right_link``
+(± baseline / 2 along y) → ``stereo_left_optical_frame`` / ``stereo_right_optical_frame``
+(z forward, x right, y down). The right CameraInfo has p[0, 3] = −fx · baseline, as ROS's.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+from sojourn.core.plugin import Output, Plugin
+from sojourn.core.tf import to_msg
+from sojourn.core.tf_buffer import TransformError
+from sojourn.core.transforms import RigidTransform
+from sojourn.plugins.depth_camera import (
+    OPTICAL_FROM_LINK, camera_info, cast_pinhole, intrinsics, mount_transform, pixel_rays,
+)
+from sojourn.plugins.mars_world import DEFAULT_WORLD, build_meshes, load_world, raycasting_scene
+from sojourn.schemas import CameraInfo, Header, Image
+
+#: Value-noise octaves of the albedo: (cell size in m, weight). From rock-sized blotches down to
+#: centimetre grain, so that there is texture to track at every distance the camera sees.
+OCTAVES = ((1.5, 0.25), (0.45, 0.2), (0.15, 0.2), (0.05, 0.2), (0.016, 0.15))
+
+
+_PRIMES = (np.uint64(0x9E3779B185EBCA87), np.uint64(0xC2B2AE3D27D4EB4F), np.uint64(0x165667B19E3779F9))
+
+
+def _mix01(h: np.ndarray) -> np.ndarray:
+    """A uniform value in [0, 1) from a combined lattice hash (a splitmix64-like finaliser)."""
+    h = h ^ (h >> np.uint64(31))
+    h *= np.uint64(0xBF58476D1CE4E5B9)
+    h ^= h >> np.uint64(29)
+    return (h >> np.uint64(40)).astype(np.float32) * np.float32(1.0 / (1 << 24))
+
+
+def value_noise(points: np.ndarray, cell: float, seed: int = 0) -> np.ndarray:
+    """Smooth 3-D value noise in [0, 1] at ``points`` (N×3, m): random values on a cubic lattice of
+    ``cell`` metres (deterministic for a seed), blended with smoothstep weights."""
+    p = np.asarray(points, dtype=np.float64) / cell
+    i = np.floor(p)
+    f = (p - i).astype(np.float32)
+    s = f * f * (3.0 - 2.0 * f)
+    i = i.astype(np.int64).astype(np.uint64)
+    salt = np.uint64((seed * 0x27D4EB2F165667C5 + 0x94D049BB133111EB) & 0xFFFFFFFFFFFFFFFF)
+    # Each axis's share of the corner hashes, for the lower and the upper corner.
+    axis = [((i[:, a] * _PRIMES[a]), (i[:, a] + np.uint64(1)) * _PRIMES[a]) for a in range(3)]
+    weight = [(1.0 - s[:, a], s[:, a]) for a in range(3)]
+    out = np.zeros(len(p), dtype=np.float32)
+    for dx in (0, 1):
+        for dy in (0, 1):
+            hxy = axis[0][dx] ^ axis[1][dy] ^ salt
+            wxy = weight[0][dx] * weight[1][dy]
+            for dz in (0, 1):
+                out += wxy * weight[2][dz] * _mix01(hxy ^ axis[2][dz])
+    return out
+
+
+def albedo(points: np.ndarray, seed: int = 0, octaves=OCTAVES) -> np.ndarray:
+    """The world-fixed grey albedo (about 0.2–0.8) at world points (N×3)."""
+    total = sum(w for _, w in octaves)
+    v = sum(w * value_noise(points, cell, seed + n) for n, (cell, w) in enumerate(octaves)) / total
+    # Sums of octaves crowd around 0.5: stretch the contrast so features stand out.
+    return np.clip(0.5 + 2.2 * (v - 0.5), 0.0, 1.0) * 0.6 + 0.2
+
+
+def sun_direction(azimuth_deg: float, elevation_deg: float) -> np.ndarray:
+    """Unit vector towards the sun in the world (ENU: azimuth from x = east, anticlockwise)."""
+    az, el = math.radians(azimuth_deg), math.radians(elevation_deg)
+    return np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+
+
+def shade(hits: dict[str, np.ndarray], sun: np.ndarray, seed: int = 0, ambient: float = 0.3,
+          sky: float = 0.55) -> np.ndarray:
+    """Brightness in [0, 1] (H×W) of a ``cast_pinhole`` result: albedo × (ambient + (1 − ambient)
+    × max(0, n · sun)) where a ray hits, ``sky`` where none does."""
+    hit = hits["ids"] >= 0
+    out = np.full(hit.shape, sky)
+    pts, normals = hits["points"][hit], hits["normals"][hit]
+    lambert = np.clip(normals @ sun, 0.0, None)
+    out[hit] = albedo(pts, seed) * (ambient + (1.0 - ambient) * lambert)
+    return out
+
+
+class StereoRenderer:
+    """The stereo pair without the process: a scene and ``StereoCamera.Params``; ``render`` gives
+    the left and right mono8 images from a base_link pose in the world."""
+
+    def __init__(self, scene, params: "StereoCamera.Params"):
+        p = self.params = params
+        self.scene = scene
+        self.rng = np.random.default_rng(p.seed)
+        self.k = intrinsics(p.width, p.height, p.hfov_deg)
+        self.rays = pixel_rays(self.k, p.width, p.height)
+        self.sun = sun_direction(p.sun_azimuth_deg, p.sun_elevation_deg)
+        self.mount = mount_transform(p.mount_xyz, p.tilt_deg)
+        half = p.baseline_m / 2
+        self.eyes = {"left": RigidTransform(np.array([0.0, half, 0.0])),
+                     "right": RigidTransform(np.array([0.0, -half, 0.0]))}
+        self.base_from_optical = {side: self.mount @ eye @ OPTICAL_FROM_LINK for side, eye in self.eyes.items()}
+
+    def render_eye(self, world_from_optical: RigidTransform) -> np.ndarray:
+        """The mono8 image (H×W uint8) of one camera at an optical-frame pose in the world."""
+        p = self.params
+        hits = cast_pinhole(self.scene, world_from_optical, self.rays)
+        grey = shade(hits, self.sun, p.texture_seed, p.ambient, p.sky_level / 255.0) * 255.0
+        if p.noise_sigma:
+            grey += self.rng.normal(0.0, p.noise_sigma, grey.shape)
+        return np.clip(np.rint(grey), 0, 255).astype(np.uint8)
+
+    def render(self, world_from_base: RigidTransform) -> dict[str, np.ndarray]:
+        return {side: self.render_eye(world_from_base @ t) for side, t in self.base_from_optical.items()}
+
+    def camera_infos(self, stamp: int) -> dict[str, CameraInfo]:
+        p = self.params
+        return {"left": camera_info(Header(stamp=stamp, frame_id=p.left_frame), self.k, p.width, p.height),
+                "right": camera_info(Header(stamp=stamp, frame_id=p.right_frame), self.k, p.width, p.height,
+                                     tx=-self.k[0, 0] * p.baseline_m)}
+
+
+class StereoCamera(Plugin):
+    """Simulated T265-like stereo pair (64 mm baseline) rendering grey images of the mars_world
+    meshes with a world-fixed texture and sun shading, following the rover's ground truth on TF."""
+
+    class Params(BaseModel):
+        world: str = Field(str(DEFAULT_WORLD), description="world YAML file (the simulator's)")
+        rate_hz: float = Field(2.0, gt=0, le=30, description="image pairs per second")
+        width: int = Field(424, ge=2, le=848, description="pixels; the T265 has 848×800")
+        height: int = Field(400, ge=2, le=800, description="pixels")
+        hfov_deg: float = Field(100.0, gt=0, le=150, description="horizontal field of view of the (undistorted "
+                                "pinhole) images; the T265's fisheye sees 163°")
+        baseline_m: float = Field(0.064, gt=0, description="distance between the eyes (T265: 64 mm)")
+        sun_azimuth_deg: float = Field(135.0, description="towards the sun, from east (world x) anticlockwise")
+        sun_elevation_deg: float = Field(40.0, ge=-90, le=90, description="sun above the horizon")
+        ambient: float = Field(0.3, ge=0, le=1, description="share of the light that is not direct sun")
+        sky_level: int = Field(150, ge=0, le=255, description="grey level of the sky")
+        texture_seed: int = Field(0, description="seed of the world-fixed texture")
+        noise_sigma: float = Field(1.0, ge=0, description="Gaussian pixel noise, grey levels")
+        seed: int = Field(0, description="pixel noise seed")
+        mount_xyz: tuple[float, float, float] = Field((0.28, 0.0, 0.14),
+                                                      description="stereo_camera_link in base_link, m")
+        tilt_deg: float = Field(5.0, ge=-90, le=90, description="pitch down of the pair, degrees")
+        world_frame: str = Field("world", description="frame of the meshes and of the ground truth")
+        base_frame: str = "base_link"
+        link_frame: str = "stereo_camera_link"
+        left_link: str = "stereo_left_link"
+        right_link: str = "stereo_right_link"
+        left_frame: str = "stereo_left_optical_frame"
+        right_frame: str = "stereo_right_optical_frame"
+        tf_timeout_s: float = Field(0.05, ge=0, description="wall time to wait for the pose at a sample's stamp")
+
+    outputs = {"left_image": Output(Image, key="left/image_raw"),
+               "right_image": Output(Image, key="right/image_raw"),
+               "left_info": Output(CameraInfo, key="left/camera_info"),
+               "right_info": Output(CameraInfo, key="right/camera_info")}
+
+    def on_start(self) -> None:
+        p = self.params
+        self.renderer = r = StereoRenderer(raycasting_scene(build_meshes(load_world(p.world))), p)
+        stamp = self.now()
+        self.send_transforms([
+            to_msg(p.base_frame, p.link_frame, stamp, r.mount),
+            to_msg(p.link_frame, p.left_link, stamp, r.eyes["left"]),
+            to_msg(p.link_frame, p.right_link, stamp, r.eyes["right"]),
+            to_msg(p.left_link, p.left_frame, stamp, OPTICAL_FROM_LINK),
+            to_msg(p.right_link, p.right_frame, stamp, OPTICAL_FROM_LINK)], static=True)
+        self.tf  # start listening now: a listener's first catch-up with the tree takes a moment
+        self.skipped = 0
+        self.every(1.0 / p.rate_hz, self.sample)
+
+    def sample(self) -> None:
+        p, stamp = self.params, self.now()
+        try:
+            base = self.tf.lookup(p.world_frame, p.base_frame, stamp, timeout_s=p.tf_timeout_s)
+        except TransformError as e:
+            if self.skipped == 0:
+                self.log.warning("no %s pose in %s yet, skipping images until there is: %s",
+                                 p.base_frame, p.world_frame, e)
+            self.skipped += 1
+            return
+        images, infos = self.renderer.render(base), self.renderer.camera_infos(stamp)
+        for side in ("left", "right"):
+            self.publish(f"{side}_image", Image.from_array(images[side], "mono8", infos[side].header))
+            self.publish(f"{side}_info", infos[side])
