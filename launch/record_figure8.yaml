@@ -1,0 +1,41 @@
+# The figure-eight drive on the rock field, recorded: the rover follows the clear figure-eight
+# corridor of the default world (plugins/path_follower/tracks/figure8.yaml) by pure pursuit at the
+# thesis's 0.05 m/s and |ω| <= 0.05 rad/s, steering by the ground truth; every topic is recorded.
+# The follower is required: when it has stopped at the end of the track the whole run ends.
+#
+#   sojourn launch launch/record_figure8.yaml                      # ~58 m: about 19 min of sim time
+#   sojourn launch launch/record_figure8.yaml --arg rtf=0          # as fast as the physics can
+#   # short/fast profile: 4× the speed and the turn rate (same 1 m turn radius), no pacing:
+#   sojourn launch launch/record_figure8.yaml --arg rtf=0 --arg speed=0.2 --arg max_turn=0.2 \
+#       --arg out=runs/figure8/fast.mcap
+#   # steer by the wheel odometry's estimate instead of the ground truth, twice round:
+#   sojourn launch launch/record_figure8.yaml --arg pose=odom --arg laps=2
+name: record_figure8
+namespace: rover
+clock: sim                      # every plugin follows the simulator's clock ...
+args:
+  rtf: 1.0                      # real-time factor; 0 = as fast as possible
+  out: runs/figure8/figure8.mcap
+  speed: 0.05                   # m/s
+  max_turn: 0.05                # rad/s; keep speed/max_turn <= ~1 m (the loops' radius is 4 m)
+  laps: 1
+  pose: ground_truth            # or odom: steer by the wheel odometry
+plugins:
+  - name: sim
+    plugin: sim
+    clock: wall                 # ... which itself runs on wall time
+    params: {real_time_factor: "${rtf}", world: default}
+  - name: tf
+    plugin: tf
+  - name: controller
+    plugin: rover_controller
+  - name: odometry
+    plugin: wheel_odometry
+  - name: follower
+    plugin: path_follower
+    required: true              # the run ends when the track is done
+    params: {speed: "${speed}", max_turn_rate: "${max_turn}", laps: "${laps}"}
+    remap: {pose: "${pose}"}
+  - name: recorder
+    plugin: recorder
+    params: {output: "${out}"}  # all topics (the recorder's default: **)

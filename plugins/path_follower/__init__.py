@@ -1,0 +1,115 @@
+"""Path follower: drives the rover along a waypoint track by pure pursuit (see ``pursuit``).
+
+It steers by the Odometry on its ``pose`` input, by default the simulator's ``ground_truth``;
+remap ``pose: odom`` to steer by the wheel odometry's estimate instead (then the track is read in
+the odom frame, which starts at the world origin). It publishes ``cmd_vel`` at ``rate_hz`` from
+the first pose on (nothing before: no pose, no command), and at the end of the track a zero Twist
+``stop_repeats`` times; then, with ``exit_at_end``, the node exits (status 0), so a launch file
+that marks it ``required: true`` ends when the track is done. The track is also published as a
+Path on ``path`` at start and every ``path_period_s``, for visualisation.
+"""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import BaseModel, Field
+
+from sojourn.core.plugin import Input, Output, Plugin
+from sojourn.plugins.path_follower.pursuit import Command, Track, pursue
+from sojourn.plugins.path_follower.track import FIGURE8, load_track
+from sojourn.schemas import Header, Odometry, Path, Pose, PoseStamped, Quaternion, Twist, Vector3
+
+__all__ = ["Command", "PathFollower", "Track", "load_track", "pursue"]
+
+
+class PathFollower(Plugin):
+    """Follows a waypoint track by pure pursuit: pose (Odometry) in, cmd_vel out; stops at the end."""
+
+    class Params(BaseModel):
+        track: str = Field("", description="track file (YAML waypoints); empty: the packaged figure8.yaml")
+        laps: int = Field(1, ge=1, description="times round a closed track")
+        speed: float = Field(0.05, gt=0, description="forward speed, m/s (the thesis: 0.05)")
+        max_turn_rate: float = Field(0.05, gt=0, description="|ω| limit, rad/s (the thesis: 0.05); curves "
+                                                             "tighter than speed/max_turn_rate are swung wide")
+        lookahead: float = Field(1.0, gt=0, description="pure pursuit lookahead distance along the track, m")
+        goal_tolerance: float = Field(0.2, gt=0, description="the end counts as reached within this, m")
+        rate_hz: float = Field(10.0, gt=0, description="cmd_vel rate")
+        stop_repeats: int = Field(5, ge=1, description="zero Twists sent at the end")
+        exit_at_end: bool = Field(True, description="exit once stopped (ends a run where this node is required)")
+        path_period_s: float = Field(5.0, gt=0, description="the track is republished on `path` this often")
+        frame: str = Field("", description="frame of the published path; empty: the track file's")
+
+    inputs = {"pose": Input(Odometry, key="ground_truth", queue=1)}   # only the newest pose matters
+    outputs = {"cmd_vel": Output(Twist), "path": Output(Path)}
+
+    def on_start(self) -> None:
+        p = self.params
+        points, frame = load_track(p.track or FIGURE8)
+        self.track = Track(points).repeated(p.laps)
+        self.frame = p.frame or frame
+        self.pose: tuple[float, float, float] | None = None
+        self.progress = 0.0
+        self.done = False
+        self.stops_sent = 0
+        self.last_report = -1
+        self.log.info("following %s (%d waypoints, %.2f m, %d lap%s) at %.3f m/s, |ω| <= %.3f rad/s, "
+                      "lookahead %.2f m, pose from %s", p.track or FIGURE8.name, len(self.track.points),
+                      self.track.length, p.laps, "" if p.laps == 1 else "s", p.speed, p.max_turn_rate,
+                      p.lookahead, self.key("pose"))
+        self.publish_path()
+        self.every(p.path_period_s, self.publish_path)
+        self.every(1.0 / p.rate_hz, self.tick)
+
+    def on_pose(self, msg: Odometry) -> None:
+        pos, q = msg.pose.pose.position, msg.pose.pose.orientation
+        values = (pos.x, pos.y, q.x, q.y, q.z, q.w)
+        if not all(math.isfinite(v) for v in values):
+            self.log.warning("ignored a non-finite pose")
+            return
+        yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+        self.pose = (pos.x, pos.y, yaw)
+
+    def tick(self) -> None:
+        if self.done:
+            if self.stops_sent < self.params.stop_repeats:
+                self.send(0.0, 0.0)
+                self.stops_sent += 1
+            elif self.params.exit_at_end:
+                self.log.info("track done: exiting")
+                self._rt.request_stop()
+            return
+        if self.pose is None:
+            return      # no pose yet: wait (and command nothing: the controller keeps the wheels still)
+        p = self.params
+        cmd = pursue(self.track, *self.pose, self.progress, lookahead=p.lookahead, speed=p.speed,
+                     max_turn_rate=p.max_turn_rate, goal_tolerance=p.goal_tolerance)
+        self.progress = cmd.progress
+        if cmd.done:
+            self.done = True
+            self.log.info("end of the track reached at (%.2f, %.2f): stopping", self.pose[0], self.pose[1])
+            self.send(0.0, 0.0)
+            self.stops_sent = 1
+            return
+        self.send(cmd.v, cmd.omega)
+        tenth = int(10 * self.progress / self.track.length)
+        if tenth != self.last_report:
+            self.last_report = tenth
+            self.log.info("progress %.1f / %.1f m, %.2f m off the track", self.progress, self.track.length,
+                          cmd.cross_track)
+
+    def send(self, v: float, omega: float) -> None:
+        self.publish("cmd_vel", Twist(linear=Vector3(x=v), angular=Vector3(z=omega)))
+
+    def publish_path(self) -> None:
+        stamp = self.now()
+        header = Header(stamp=stamp, frame_id=self.frame)
+        pts = self.track.points
+        poses = []
+        for i, (x, y) in enumerate(pts):
+            j = min(i + 1, len(pts) - 1)
+            k = j - 1 if j == i else i
+            yaw = math.atan2(pts[j][1] - pts[k][1], pts[j][0] - pts[k][0])
+            poses.append(PoseStamped(header=header, pose=Pose(position=Vector3(x=float(x), y=float(y)),
+                                                              orientation=Quaternion.from_yaw(yaw))))
+        self.publish("path", Path(header=header, poses=poses))
