@@ -24,13 +24,20 @@ plugins:
   - name: sim
     plugin: sim
     clock: wall                 # ... which itself runs on wall time
-    params: {real_time_factor: "${rtf}", world: default}
+    params:
+      real_time_factor: "${rtf}"
+      world: default
+      # Martian encoders: 1024 ticks per turn and wheel slip that grows on slopes and in turns
+      # (bench/sim.py: metres of odometry error over the figure-eight, like the thesis's 4.04 m).
+      encoder_ticks: 1024
+      slip: {mean: 0.03, sigma: 0.01, correlation_m: 2.0, slope_gain: 0.3, turn_gain: 0.05, seed: 1}
   - name: tf
     plugin: tf
   - name: controller
     plugin: rover_controller
   - name: odometry
     plugin: wheel_odometry
+    params: {radius_scale: 1.015}   # a 1.5 % wheel-radius calibration error
   - name: follower
     plugin: path_follower
     required: true              # the run ends when the track is done

@@ -8,8 +8,22 @@ the ground truth of base_link in the world (Odometry, and the world → base_lin
 rover's link transforms below base_link, and the joint states (wheel angles and velocities,
 steering angles) that the wheel odometry reads.
 
+World: ``world: default`` (the packaged rock field) or a world YAML path loads the mars_world
+terrain (built once, cached as OBJ + URDF, see :mod:`sojourn.plugins.sim.terrain`) instead of the
+flat ground, takes its gravity and friction unless the params set them, and drops the rover onto
+the relief at (start_x, start_y).
+
+Encoders: the published wheel angles are the encoders' — slipped by ``slip`` (a seeded per-wheel
+slip-ratio process, :mod:`sojourn.plugins.sim.encoders`) and quantised to ``encoder_ticks`` per
+revolution; both off by default. The ground truth is unaffected. A Mars-like setting, giving
+wheel odometry metres of drift over a figure-eight (bench/sim.py, docs/benchmarks.md)::
+
+    encoder_ticks: 1024
+    slip: {mean: 0.03, sigma: 0.01, correlation_m: 2.0, slope_gain: 0.3, turn_gain: 0.05, seed: 1}
+    # and on wheel_odometry: radius_scale: 1.015 (the calibration error)
+
 Not done yet (see issue 3): the lockstep mode, in which the simulator would wait for each
-sensor's sample before stepping past its time; wheel slip/soil models beyond Coulomb friction.
+sensor's sample before stepping past its time.
 """
 
 from __future__ import annotations
@@ -24,12 +38,14 @@ from pydantic import BaseModel, Field
 from sojourn.core.plugin import Input, Output, Plugin
 from sojourn.core.tf import to_msg
 from sojourn.core.transforms import RigidTransform
+from sojourn.plugins.sim import terrain
+from sojourn.plugins.sim.encoders import Encoders, SlipModel
 from sojourn.plugins.sim.physics import MARS_GRAVITY, URDF, GroundTruth, RoverPhysics
 from sojourn.plugins.sojourner import DriveCommand
 from sojourn.schemas import Clock, Header, JointState, Odometry, Pose, Quaternion, Twist, Vector3
 from sojourn.schemas.nav import PoseWithCovariance, TwistWithCovariance
 
-__all__ = ["GroundTruth", "RoverPhysics", "Sim", "StaticMesh"]
+__all__ = ["Encoders", "GroundTruth", "RoverPhysics", "Sim", "SlipModel", "StaticMesh"]
 
 _MAX_BEHIND_NS = 250_000_000   # further behind the wall clock than this (sim ns), stop catching up
 
@@ -49,8 +65,14 @@ class Sim(Plugin):
         step_s: float = Field(0.001, gt=0, le=0.05, description="physics time step, s")
         real_time_factor: float = Field(1.0, description="sim seconds per wall second; 0 or negative: "
                                                          "as fast as possible")
-        gravity: tuple[float, float, float] = Field(MARS_GRAVITY, description="m/s², world frame")
-        friction: float = Field(1.0, ge=0, description="Coulomb friction coefficient μ of wheels and ground")
+        world: str = Field("", description="world YAML (mars_world) for the terrain; 'default': the packaged "
+                                           "rock field; empty: flat ground")
+        gravity: tuple[float, float, float] | None = Field(None, description="m/s², world frame; "
+                                                           "default: the world's, else Mars")
+        friction: float | None = Field(None, ge=0, description="Coulomb friction coefficient μ of wheels and "
+                                                               "ground; default: the world's, else 1")
+        encoder_ticks: int = Field(0, ge=0, description="wheel encoder ticks per revolution; 0: exact angles")
+        slip: SlipModel = Field(default_factory=SlipModel, description="wheel slip on soil, seen by the encoders")
         publish_hz: float = Field(50.0, gt=0, description="ground truth, joint states and TF per sim second")
         clock_hz: float = Field(100.0, gt=0, description="Clock messages per sim second")
         start_x: float = Field(0.0, description="base_link's start position in the world, m")
@@ -69,9 +91,7 @@ class Sim(Plugin):
 
     def on_start(self) -> None:
         p = self.params
-        self.physics = RoverPhysics(step_s=p.step_s, gravity=p.gravity, friction=p.friction,
-                                    start=(p.start_x, p.start_y, p.start_yaw), urdf=p.urdf or URDF,
-                                    detector=p.collision_detector)
+        self.physics = make_physics(p)
         for mesh in p.static_meshes:
             self.physics.add_static_mesh(mesh.path, xyz=mesh.xyz, rpy=mesh.rpy)
         self.step_ns = round(p.step_s * 1e9)
@@ -83,9 +103,12 @@ class Sim(Plugin):
         self._command: tuple[np.ndarray, np.ndarray] | None = None
         self._error: BaseException | None = None
         self._stop = threading.Event()
-        self.log.info("sim up: step %.4f s, real-time factor %s, gravity %s, μ %.2f, %s, %d static meshes",
-                      p.step_s, p.real_time_factor if p.real_time_factor > 0 else "max", p.gravity,
-                      p.friction, p.collision_detector, len(p.static_meshes))
+        self.log.info("sim up: step %.4f s, real-time factor %s, gravity %s, μ %.2f, %s, world %s, "
+                      "%d static meshes, encoders %s ticks, slip %s",
+                      p.step_s, p.real_time_factor if p.real_time_factor > 0 else "max",
+                      tuple(self.physics.world.getGravity()), self.physics.friction, p.collision_detector,
+                      p.world or "flat", len(p.static_meshes), p.encoder_ticks or "exact",
+                      p.slip.model_dump() if p.slip.enabled else "off")
         # The physics runs on its own thread, paced by the wall clock: the simulator is the source
         # of sim time, so it must not wait on the node's clock (which a launch file's `clock: sim`
         # points at the simulator's own Clock messages).
@@ -165,7 +188,7 @@ class Sim(Plugin):
                                               child_frame_id=p.base_frame,
                                               pose=PoseWithCovariance(pose=pose),
                                               twist=TwistWithCovariance(twist=twist)))
-        names, position, velocity = self.physics.joint_states()
+        names, position, velocity = self.physics.joint_states(measured=True)
         self.publish("joint_states", JointState(header=Header(stamp=stamp, frame_id=p.base_frame), name=names,
                                                 position=position, velocity=velocity))
         base = RigidTransform(gt.position, gt.quaternion)
@@ -179,3 +202,24 @@ class Sim(Plugin):
         base = self.params.base_frame
         return [to_msg(base if parent == "base_link" else parent, child, stamp, RigidTransform(t, q))
                 for parent, child, t, q in self.physics.link_transforms(welded=static)]
+
+
+def make_physics(p: Sim.Params) -> RoverPhysics:
+    """The physics the Sim plugin runs for its params (also for benches and tests in process)."""
+    gravity, friction, urdf, z = p.gravity, p.friction, None, None
+    encoders = None
+    if p.encoder_ticks or p.slip.enabled:
+        from sojourn.plugins.sojourner import RoverGeometry
+        encoders = Encoders(6, RoverGeometry().wheel_radius, p.slip, p.encoder_ticks)
+    if p.world:
+        cfg, urdf = terrain.load(p.world)
+        gravity = cfg.gravity if gravity is None else gravity
+        friction = cfg.friction if friction is None else friction
+        z = terrain.resting_z(cfg, p.start_x, p.start_y, p.start_yaw)
+    physics = RoverPhysics(step_s=p.step_s, gravity=MARS_GRAVITY if gravity is None else gravity,
+                           friction=1.0 if friction is None else friction,
+                           start=(p.start_x, p.start_y, p.start_yaw), urdf=p.urdf or URDF,
+                           detector=p.collision_detector, terrain_urdf=urdf, encoders=encoders)
+    if z is not None:
+        physics.reset_pose(p.start_x, p.start_y, p.start_yaw, z=z)
+    return physics

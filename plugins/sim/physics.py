@@ -6,10 +6,14 @@ DART world, stepped at a fixed time step, with its wheels and steering driven li
   or slip like a motor instead of being an ideal velocity source.
 * Steering: ``SERVO`` actuators too, commanded by a proportional position loop run every step
   (velocity = gain · angle error, limited to the URDF's velocity), with the ±60° joint limits.
-* Static world: a large ground box (top face at z = 0) and any number of extra static bodies,
+* Static world: a large ground box (top face at z = 0), or a terrain URDF (``terrain_urdf``: the
+  mars_world meshes, see :mod:`sojourn.plugins.sim.terrain`), and any number of extra static bodies,
   each a URDF (:meth:`RoverPhysics.add_static_urdf`) or a single mesh file such as an OBJ
   (:meth:`RoverPhysics.add_static_mesh`): dartpy cannot build a mesh shape from arrays, but it
   loads mesh files through its URDF loader.
+
+* Encoders (optional, :mod:`sojourn.plugins.sim.encoders`): slip and resolution applied to the
+  wheel angles every ``encoder_period_s``; ``joint_states(measured=True)`` reads them.
 
 Poses are base_link's (the centre of the middle axle) in the world frame.
 """
@@ -25,6 +29,7 @@ import dartpy as dart
 import numpy as np
 
 from sojourn.core.transforms import quat_from_matrix
+from sojourn.plugins.sim.encoders import Encoders
 from sojourn.plugins.sojourner import STEER_JOINTS, WHEEL_JOINTS
 
 URDF = Path(__file__).with_name("rover.urdf")
@@ -59,7 +64,8 @@ class RoverPhysics:
     def __init__(self, *, step_s: float = 0.001, gravity: Sequence[float] = MARS_GRAVITY,
                  friction: float = 1.0, start: tuple[float, float, float] = (0.0, 0.0, 0.0),
                  urdf: str | Path = URDF, ground_size_m: float = 200.0, detector: str = "ode",
-                 steer_gain: float = 20.0):
+                 steer_gain: float = 20.0, terrain_urdf: str | Path | None = None,
+                 encoders: Encoders | None = None, encoder_period_s: float = 0.01):
         self.step_s = float(step_s)
         self.friction = float(friction)
         self.steer_gain = float(steer_gain)
@@ -87,7 +93,13 @@ class RoverPhysics:
             j.setLimitEnforcement(True)
         self._steer_vmax = [j.getVelocityUpperLimit(0) for j in self.steering]
 
-        self.add_static_urdf_string(_box_urdf("ground", (ground_size_m, ground_size_m, 1.0), (0, 0, -0.5)))
+        if terrain_urdf is None:
+            self.add_static_urdf_string(_box_urdf("ground", (ground_size_m, ground_size_m, 1.0), (0, 0, -0.5)))
+        else:
+            self.add_static_urdf(terrain_urdf)
+        self.encoders = encoders
+        self._encoder_every = max(1, round(encoder_period_s / self.step_s))
+        self._steps = 0
         self.wheel_velocity = np.zeros(6)
         self.steering_angle = np.zeros(4)
         self.reset_pose(*start)
@@ -138,6 +150,8 @@ class RoverPhysics:
         self.rover.resetVelocities()
         z = 0.065 + 0.002 if z is None else z
         self.rover.getRootJoint().setPositions(np.array([0.0, 0.0, yaw, x, y, z]))
+        if getattr(self, "encoders", None) is not None:
+            self.encoders._true = None   # the wheels' angles restart: re-reference, keep the count
 
     @property
     def time_s(self) -> float:
@@ -156,6 +170,18 @@ class RoverPhysics:
                 v = self.steer_gain * (target - j.getPosition(0))
                 j.setCommand(0, max(-vmax, min(vmax, v)))
             self.world.step()
+            self._steps += 1
+            if self.encoders is not None and self._steps % self._encoder_every == 0:
+                self._update_encoders()
+
+    def _update_encoders(self) -> None:
+        R = np.asarray(self.base.getWorldTransform().rotation())
+        v = R.T @ np.asarray(self.base.getLinearVelocity())
+        w = R.T @ np.asarray(self.base.getAngularVelocity())
+        forward = 1.0 if float(np.mean(self.wheel_velocity)) >= 0 else -1.0
+        pitch = forward * float(R[2, 0])                         # sin of the nose-up angle, signed by direction
+        curvature = min(abs(w[2]) / abs(v[0]), 10.0) if abs(v[0]) > 1e-3 else 0.0
+        self.encoders.update(np.array([j.getPosition(0) for j in self.wheels]), pitch, curvature)
 
     def run(self, seconds: float) -> None:
         self.step(max(0, round(seconds / self.step_s)))
@@ -199,11 +225,18 @@ class RoverPhysics:
                 out.append((parent, body.getName(), M[:3, 3].copy(), np.asarray(quat_from_matrix(M[:3, :3]), dtype=float)))
         return out
 
-    def joint_states(self) -> tuple[list[str], np.ndarray, np.ndarray]:
-        """Names (wheels, then steering), positions (rad) and velocities (rad/s)."""
+    def joint_states(self, measured: bool = False) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """Names (wheels, then steering), positions (rad) and velocities (rad/s): the true ones,
+        or with ``measured`` (and encoders set) the wheels' as their encoders read them."""
         joints = self.wheels + self.steering
-        return (list(WHEEL_JOINTS + STEER_JOINTS), np.array([j.getPosition(0) for j in joints]),
-                np.array([j.getVelocity(0) for j in joints]))
+        position = np.array([j.getPosition(0) for j in joints])
+        velocity = np.array([j.getVelocity(0) for j in joints])
+        if measured and self.encoders is not None:
+            if self.encoders._true is None:
+                self._update_encoders()
+            position[:6] = self.encoders.angles()
+            velocity[:6] *= self.encoders.velocity_factor()
+        return list(WHEEL_JOINTS + STEER_JOINTS), position, velocity
 
 
 def _box_urdf(name: str, size: Sequence[float], xyz: Sequence[float]) -> str:
