@@ -137,3 +137,24 @@ class TfBroadcaster:
 
     def _on_query(self, query: zenoh.Query) -> None:
         query.reply(self._key, codec.encode(TFMessage(transforms=list(self._statics.values()))))
+
+
+class PoseAtStamp:
+    """For a sensor that samples at the rover's pose: ``pose(stamp)`` is ``target ← source`` at
+    that stamp (waiting up to ``timeout_s`` for it to arrive), or None while the tree lacks it —
+    then the sample is skipped, which is logged once, not at every sample."""
+
+    def __init__(self, listener: TfListener, log, target: str, source: str, timeout_s: float, what: str):
+        self.listener, self.log = listener, log
+        self.target, self.source, self.timeout_s, self.what = target, source, timeout_s, what
+        self.skipped = 0
+
+    def __call__(self, stamp_ns: int) -> RigidTransform | None:
+        try:
+            return self.listener.lookup(self.target, self.source, stamp_ns, timeout_s=self.timeout_s)
+        except TransformError as e:
+            if self.skipped == 0:
+                self.log.warning("no %s pose in %s yet, skipping %s until there is: %s",
+                                 self.source, self.target, self.what, e)
+            self.skipped += 1
+            return None

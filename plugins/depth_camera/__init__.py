@@ -23,8 +23,7 @@ import numpy as np
 from pydantic import BaseModel, Field, model_validator
 
 from sojourn.core.plugin import Output, Plugin
-from sojourn.core.tf import to_msg
-from sojourn.core.tf_buffer import TransformError
+from sojourn.core.tf import PoseAtStamp, to_msg
 from sojourn.core.transforms import RigidTransform, quat_from_rpy
 from sojourn.plugins.mars_world import DEFAULT_WORLD, build_meshes, load_world, raycasting_scene
 from sojourn.schemas import CameraInfo, Header, Image, PointCloud
@@ -168,19 +167,14 @@ class DepthCamera(Plugin):
         stamp = self.now()
         self.send_transforms([to_msg(p.base_frame, p.link_frame, stamp, self.renderer.mount),
                               to_msg(p.link_frame, p.frame_id, stamp, OPTICAL_FROM_LINK)], static=True)
-        self.tf  # start listening now: a listener's first catch-up with the tree takes a moment
-        self.skipped = 0
+        # Listen from now on: a listener's first catch-up with the tree takes a moment.
+        self.pose = PoseAtStamp(self.tf, self.log, p.world_frame, p.base_frame, p.tf_timeout_s, "frames")
         self.every(1.0 / p.rate_hz, self.sample)
 
     def sample(self) -> None:
         p, stamp = self.params, self.now()
-        try:
-            base = self.tf.lookup(p.world_frame, p.base_frame, stamp, timeout_s=p.tf_timeout_s)
-        except TransformError as e:
-            if self.skipped == 0:
-                self.log.warning("no %s pose in %s yet, skipping frames until there is: %s",
-                                 p.base_frame, p.world_frame, e)
-            self.skipped += 1
+        base = self.pose(stamp)  # the ground truth at the sample's stamp, if it has arrived
+        if base is None:
             return
         depth, points = self.renderer.render(base)
         header = Header(stamp=stamp, frame_id=p.frame_id)

@@ -15,8 +15,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from sojourn.core.plugin import Output, Plugin
-from sojourn.core.tf import to_msg
-from sojourn.core.tf_buffer import TransformError
+from sojourn.core.tf import PoseAtStamp, to_msg
 from sojourn.core.transforms import RigidTransform, quat_from_rpy
 from sojourn.plugins.mars_world import DEFAULT_WORLD, build_meshes, load_world, raycasting_scene
 from sojourn.schemas import Header, LaserScan
@@ -63,20 +62,14 @@ class Lidar(Plugin):
         self.bearings = np.linspace(-half, half, p.samples, endpoint=p.fov_deg < 360)
         self.mount = RigidTransform(np.array(p.mount_xyz), quat_from_rpy(*p.mount_rpy))
         self.send_transforms([to_msg(p.base_frame, p.frame_id, self.now(), self.mount)], static=True)
-        self.tf  # start listening now: a listener's first catch-up with the tree takes a moment
-        self.skipped = 0
+        # Listen from now on: a listener's first catch-up with the tree takes a moment.
+        self.pose = PoseAtStamp(self.tf, self.log, p.world_frame, p.base_frame, p.tf_timeout_s, "scans")
         self.every(1.0 / p.rate_hz, self.sample)
 
     def sample(self) -> None:
         p, stamp = self.params, self.now()
-        try:
-            # The ground truth at the sample's stamp: it may arrive a moment after the clock does.
-            base = self.tf.lookup(p.world_frame, p.base_frame, stamp, timeout_s=p.tf_timeout_s)
-        except TransformError as e:
-            if self.skipped == 0:
-                self.log.warning("no %s pose in %s yet, skipping scans until there is: %s",
-                                 p.base_frame, p.world_frame, e)
-            self.skipped += 1
+        base = self.pose(stamp)  # the ground truth at the sample's stamp, if it has arrived
+        if base is None:
             return
         ranges = cast_scan(self.scene, base @ self.mount, self.bearings)
         if p.noise_sigma:

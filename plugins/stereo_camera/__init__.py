@@ -23,8 +23,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from sojourn.core.plugin import Output, Plugin
-from sojourn.core.tf import to_msg
-from sojourn.core.tf_buffer import TransformError
+from sojourn.core.tf import PoseAtStamp, to_msg
 from sojourn.core.transforms import RigidTransform
 from sojourn.plugins.depth_camera import (
     OPTICAL_FROM_LINK, camera_info, cast_pinhole, intrinsics, mount_transform, pixel_rays,
@@ -178,19 +177,14 @@ class StereoCamera(Plugin):
             to_msg(p.link_frame, p.right_link, stamp, r.eyes["right"]),
             to_msg(p.left_link, p.left_frame, stamp, OPTICAL_FROM_LINK),
             to_msg(p.right_link, p.right_frame, stamp, OPTICAL_FROM_LINK)], static=True)
-        self.tf  # start listening now: a listener's first catch-up with the tree takes a moment
-        self.skipped = 0
+        # Listen from now on: a listener's first catch-up with the tree takes a moment.
+        self.pose = PoseAtStamp(self.tf, self.log, p.world_frame, p.base_frame, p.tf_timeout_s, "images")
         self.every(1.0 / p.rate_hz, self.sample)
 
     def sample(self) -> None:
         p, stamp = self.params, self.now()
-        try:
-            base = self.tf.lookup(p.world_frame, p.base_frame, stamp, timeout_s=p.tf_timeout_s)
-        except TransformError as e:
-            if self.skipped == 0:
-                self.log.warning("no %s pose in %s yet, skipping images until there is: %s",
-                                 p.base_frame, p.world_frame, e)
-            self.skipped += 1
+        base = self.pose(stamp)  # the ground truth at the sample's stamp, if it has arrived
+        if base is None:
             return
         images, infos = self.renderer.render(base), self.renderer.camera_infos(stamp)
         for side in ("left", "right"):
