@@ -20,19 +20,30 @@ args:
   max_turn: 0.05                # rad/s; keep speed/max_turn <= ~1 m (the loops' radius is 4 m)
   laps: 1
   pose: ground_truth            # or odom: steer by the wheel odometry
+  world: default                # the packaged rock field, or a world YAML of yours
+  camera_hz: 2                  # depth and stereo camera rate (sim time)
 plugins:
   - name: sim
     plugin: sim
     clock: wall                 # ... which itself runs on wall time
     params:
       real_time_factor: "${rtf}"
-      world: default
+      world: "${world}"
       # Martian encoders: 1024 ticks per turn and wheel slip that grows on slopes and in turns
       # (bench/sim.py: metres of odometry error over the figure-eight, like the thesis's 4.04 m).
       encoder_ticks: 1024
       slip: {mean: 0.03, sigma: 0.01, correlation_m: 2.0, slope_gain: 0.3, turn_gain: 0.05, seed: 1}
   - name: tf
     plugin: tf
+  - name: lidar
+    plugin: lidar
+    params: {world: "${world}"}
+  - name: depth_camera
+    plugin: depth_camera
+    params: {world: "${world}", rate_hz: "${camera_hz}"}
+  - name: stereo_camera
+    plugin: stereo_camera
+    params: {world: "${world}", rate_hz: "${camera_hz}"}
   - name: controller
     plugin: rover_controller
   - name: odometry

@@ -194,8 +194,9 @@ class WorldConfig(_Model):
 
 
 def load_world(path: str | Path) -> WorldConfig:
-    """Read a world YAML file; a bad field raises WorldError naming the file, line and field."""
-    path = Path(path)
+    """Read a world YAML file (``"default"``: the packaged rock field); a bad field raises
+    WorldError naming the file, line and field."""
+    path = DEFAULT_WORLD if str(path) == "default" else Path(path)
     if not path.is_file():
         raise WorldError(f"{path}: no such world file")
     try:
