@@ -17,11 +17,17 @@ $(STAMP): pyproject.toml scripts/ensure-debs
 	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[test]'
 	@touch $(STAMP)
 
+# The figure-eight through the rock field with every sensor on, in the fast profile (4x the
+# thesis's speed and turn rate, physics unpaced, cameras at 1 Hz): a few minutes here. The full
+# profile is `sojourn launch launch/record_figure8.yaml`.
 demo: $(STAMP)
 	@mkdir -p runs/demo
-	$(BIN)/sojourn launch launch/demo.yaml --for 10
-	$(BIN)/sojourn info runs/demo/demo.mcap
-	@echo "recording: runs/demo/demo.mcap (open it in Foxglove, or: sojourn replay runs/demo/demo.mcap)"
+	@echo "demo: driving the figure-eight (fast profile: 0.2 m/s, cameras at 1 Hz); the follower ends the run"
+	$(BIN)/sojourn launch launch/record_figure8.yaml --for 600 --arg rtf=0 --arg speed=0.2 \
+		--arg max_turn=0.2 --arg camera_hz=1 --arg out=runs/demo/figure8.mcap
+	$(BIN)/sojourn info runs/demo/figure8.mcap
+	$(BIN)/python -m sojourn.plugins.mars_world.plot runs/demo/figure8.mcap -o runs/demo/figure8.png
+	@echo "results: runs/demo/figure8.mcap (open it in Foxglove, or sojourn replay it) and runs/demo/figure8.png"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
