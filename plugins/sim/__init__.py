@@ -106,7 +106,7 @@ class Sim(Plugin):
         self.log.info("sim up: step %.4f s, real-time factor %s, gravity %s, μ %.2f, %s, world %s, "
                       "%d static meshes, encoders %s ticks, slip %s",
                       p.step_s, p.real_time_factor if p.real_time_factor > 0 else "max",
-                      tuple(self.physics.world.getGravity()), self.physics.friction, p.collision_detector,
+                      tuple(round(float(g), 3) for g in self.physics.world.getGravity()), self.physics.friction, p.collision_detector,
                       p.world or "flat", len(p.static_meshes), p.encoder_ticks or "exact",
                       p.slip.model_dump() if p.slip.enabled else "off")
         # The physics runs on its own thread, paced by the wall clock: the simulator is the source
