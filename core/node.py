@@ -27,7 +27,7 @@ from pydantic import BaseModel
 from sojourn.core import bus, codec
 from sojourn.core.clock import CLOCK_KEY, Clock, ClockSource
 from sojourn.core.message import Message
-from sojourn.core.plugin import Input, Plugin
+from sojourn.core.plugin import Plugin
 
 _WAKE = object()
 LOG_KEY = "log"

@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 import uuid
 from pathlib import Path
@@ -73,3 +74,23 @@ def wait_for(predicate, timeout: float = 10.0, interval: float = 0.02, what: str
 @pytest.fixture
 def port() -> int:
     return bus.free_port()
+
+
+class GroundTruth:
+    """Broadcasts parent → child on TF at ``hz``, as the simulator does, until ``stop()``."""
+
+    def __init__(self, session, namespace: str, pose, hz: float = 50.0, parent: str = "world",
+                 child: str = "base_link"):
+        from sojourn.core.tf import TfBroadcaster, to_msg
+        truth, self._stop = TfBroadcaster(session, namespace, "truth"), threading.Event()
+
+        def broadcast() -> None:
+            while not self._stop.is_set():
+                truth.send(to_msg(parent, child, time.time_ns(), pose))
+                time.sleep(1.0 / hz)
+        self._thread = threading.Thread(target=broadcast, daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()

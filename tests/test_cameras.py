@@ -4,16 +4,15 @@ as units (through their renderers) and the depth camera as a real process."""
 from __future__ import annotations
 
 import math
-import threading
 import time
 
 import numpy as np
 import pytest
 
-from conftest import start, wait_for, write_launch
+from conftest import GroundTruth, start, wait_for, write_launch
 from test_launcher import Collector, joined, stop_launcher
 from test_mars_world import TINY, tiny_world
-from sojourn.core.tf import TfBroadcaster, TfListener, to_msg
+from sojourn.core.tf import TfListener
 from sojourn.core.transforms import RigidTransform
 from sojourn.plugins.depth_camera import (
     OPTICAL_FROM_LINK, DepthCamera, DepthRenderer, camera_info, cast_pinhole, intrinsics, mount_transform,
@@ -279,7 +278,7 @@ def test_depth_camera_process_sees_the_rock_from_the_ground_truth_pose(tmp_path,
     world = tmp_path / "tiny.yaml"
     world.write_text(TINY)
     proc = start("launch", str(write_launch(tmp_path, LAUNCH.format(ns=namespace, port=port, world=world))))
-    stop, session, sender = threading.Event(), None, None
+    session, sender = None, None
     try:
         session = joined(port, namespace, "tf", "depth_camera")
         clouds = Collector(session, f"{namespace}/points", PointCloud)
@@ -294,15 +293,7 @@ def test_depth_camera_process_sees_the_rock_from_the_ground_truth_pose(tmp_path,
         assert len(clouds) == 0  # no pose yet: no frame
 
         base = RigidTransform.from_xyz_yaw(1.0, 0.0, 0.065, 0.0)
-        truth = TfBroadcaster(session, namespace, "truth")
-
-        def broadcast():  # the simulator's ground truth, at 50 Hz
-            while not stop.is_set():
-                truth.send(to_msg("world", "base_link", time.time_ns(), base))
-                time.sleep(0.02)
-
-        sender = threading.Thread(target=broadcast, daemon=True)
-        sender.start()
+        sender = GroundTruth(session, namespace, base)  # the simulator's ground truth, at 50 Hz
         wait_for(lambda: len(clouds) >= 2 and len(depths) >= 1 and len(infos) >= 1, timeout=10, what="two frames")
         cloud, image, info = clouds.items[-1], depths.items[-1], infos.items[-1]
         assert cloud.header.frame_id == image.header.frame_id == info.header.frame_id == "depth_camera_optical_frame"
@@ -317,9 +308,8 @@ def test_depth_camera_process_sees_the_rock_from_the_ground_truth_pose(tmp_path,
         world_pts = (base @ mount @ optical).apply(cloud.points.astype(np.float64))
         assert np.mean(on_rock(world_pts, 0.15) | (np.abs(world_pts[:, 2]) < 0.05)) > 0.99
     finally:
-        stop.set()
         if sender is not None:
-            sender.join()
+            sender.stop()
         if session is not None:
             session.close()
         out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
@@ -342,7 +332,7 @@ def test_stereo_camera_process_publishes_the_pair_with_its_calibration(tmp_path,
     world = tmp_path / "tiny.yaml"
     world.write_text(TINY)
     proc = start("launch", str(write_launch(tmp_path, STEREO_LAUNCH.format(ns=namespace, port=port, world=world))))
-    stop, session, sender = threading.Event(), None, None
+    session, sender = None, None
     try:
         session = joined(port, namespace, "tf", "stereo_camera")
         got = {f"{side}/{kind}": Collector(session, f"{namespace}/{side}/{kind}", cls)
@@ -351,16 +341,8 @@ def test_stereo_camera_process_publishes_the_pair_with_its_calibration(tmp_path,
         left = tf.lookup("base_link", "stereo_left_optical_frame", timeout_s=5)
         right = tf.lookup("base_link", "stereo_right_optical_frame", timeout_s=5)
         assert np.allclose(left.translation - right.translation, [0, 0.064, 0])
-        truth = TfBroadcaster(session, namespace, "truth")
         base = RigidTransform.from_xyz_yaw(1.0, 0.0, 0.065, 0.0)
-
-        def broadcast():
-            while not stop.is_set():
-                truth.send(to_msg("world", "base_link", time.time_ns(), base))
-                time.sleep(0.02)
-
-        sender = threading.Thread(target=broadcast, daemon=True)
-        sender.start()
+        sender = GroundTruth(session, namespace, base)  # the simulator's ground truth, at 50 Hz
         wait_for(lambda: all(len(c) >= 1 for c in got.values()), timeout=10, what="a stereo pair")
         l_img, r_img = got["left/image_raw"].items[-1], got["right/image_raw"].items[-1]
         assert l_img.encoding == r_img.encoding == "mono8" and l_img.data.shape == (100, 106)
@@ -370,9 +352,8 @@ def test_stereo_camera_process_publishes_the_pair_with_its_calibration(tmp_path,
         assert r_info.p[0, 3] == pytest.approx(-r_info.k[0, 0] * 0.064)
         assert l_img.data.std() > 5 and not np.array_equal(l_img.data, r_img.data)
     finally:
-        stop.set()
         if sender is not None:
-            sender.join()
+            sender.stop()
         if session is not None:
             session.close()
         if proc.poll() is None:

@@ -12,7 +12,7 @@ import psutil
 import pytest
 import zenoh
 
-from conftest import ENV, sojourn, start, wait_for, write_launch
+from conftest import sojourn, start, wait_for, write_launch
 from sojourn.core import bus, codec
 from sojourn.core.tf import TfListener
 from sojourn.schemas import Clock, Image, LaserScan, PoseStamped

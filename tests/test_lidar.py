@@ -3,16 +3,15 @@
 from __future__ import annotations
 
 import math
-import threading
 import time
 
 import numpy as np
 import pytest
 
-from conftest import start, wait_for, write_launch
+from conftest import GroundTruth, start, wait_for, write_launch
 from test_launcher import Collector, joined, stop_launcher
 from test_mars_world import TINY, tiny_world
-from sojourn.core.tf import TfBroadcaster, TfListener, to_msg
+from sojourn.core.tf import TfListener
 from sojourn.core.transforms import RigidTransform, quat_from_rpy
 from sojourn.plugins.lidar import Lidar, cast_scan
 from sojourn.plugins.mars_world import DEFAULT_WORLD, build_meshes, height_at, load_world, raycasting_scene
@@ -76,7 +75,7 @@ def test_lidar_process_scans_the_rock_from_the_ground_truth_pose(tmp_path, names
     world = tmp_path / "tiny.yaml"
     world.write_text(TINY)
     proc = start("launch", str(write_launch(tmp_path, LAUNCH.format(ns=namespace, port=port, world=world))))
-    stop, session, sender = threading.Event(), None, None
+    session, sender = None, None
     try:
         session = joined(port, namespace, "tf", "lidar")
         scans = Collector(session, f"{namespace}/scan", LaserScan)
@@ -88,15 +87,7 @@ def test_lidar_process_scans_the_rock_from_the_ground_truth_pose(tmp_path, names
         assert len(scans) == 0  # no pose yet: no scan
 
         base = RigidTransform.from_xyz_yaw(1.0, 2.0, 0.065, math.radians(30))
-        truth = TfBroadcaster(session, namespace, "truth")
-
-        def broadcast():  # the simulator's ground truth, at 50 Hz
-            while not stop.is_set():
-                truth.send(to_msg("world", "base_link", time.time_ns(), base))
-                time.sleep(0.02)
-
-        sender = threading.Thread(target=broadcast, daemon=True)
-        sender.start()
+        sender = GroundTruth(session, namespace, base)  # the simulator's ground truth, at 50 Hz
         wait_for(lambda: len(scans) >= 3, timeout=10, what="three scans")
         scan = scans.items[-1]
         assert scan.header.frame_id == "lidar_link" and len(scan.ranges) == 1000
@@ -112,9 +103,8 @@ def test_lidar_process_scans_the_rock_from_the_ground_truth_pose(tmp_path, names
         a, c = (s.ranges[hits] for s in scans.items[-2:])
         assert 0.005 < np.std(a - c) / math.sqrt(2) < 0.02
     finally:
-        stop.set()
         if sender is not None:
-            sender.join()
+            sender.stop()
         if session is not None:
             session.close()
         out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]

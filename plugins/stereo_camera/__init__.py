@@ -182,7 +182,7 @@ class StereoCamera(Plugin):
         self.every(1.0 / p.rate_hz, self.sample)
 
     def sample(self) -> None:
-        p, stamp = self.params, self.now()
+        stamp = self.now()
         base = self.pose(stamp)  # the ground truth at the sample's stamp, if it has arrived
         if base is None:
             return
