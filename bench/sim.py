@@ -108,6 +108,26 @@ def drift(world: str = "default", speed: float = 0.2, scale: float = 1.0, detect
                 sim_s=physics.time_s, completed=bool(steps < limit))
 
 
+def sensor_costs(repeat: int) -> dict[str, float]:
+    """ms per lidar scan (1000 beams) and per camera frame, rendered as the plugins render them."""
+    from sojourn.core.transforms import RigidTransform, quat_from_rpy
+    from sojourn.plugins.lidar import Lidar, cast_scan
+    from sojourn.plugins.mars_world import DEFAULT_WORLD, build_meshes, load_world, raycasting_scene
+    from sojourn.plugins.stereo_camera.sample import bench as camera_bench, start_pose
+
+    cfg = load_world(DEFAULT_WORLD)
+    scene, p = raycasting_scene(build_meshes(cfg)), Lidar.Params()
+    sensor = start_pose(cfg) @ RigidTransform(np.array(p.mount_xyz), quat_from_rpy(*p.mount_rpy))
+    bearings = np.linspace(-np.pi / 2, np.pi / 2, p.samples)
+    cast_scan(scene, sensor, bearings)
+    times = []
+    for _ in range(repeat * 10):
+        t = time.perf_counter()
+        cast_scan(scene, sensor, bearings)
+        times.append(time.perf_counter() - t)
+    return {"lidar 1000 beams ms/scan": 1000 * float(np.median(times)), **camera_bench(repeat)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speed", type=float, default=0.2, help="drive speed, m/s (thesis: 0.05)")
@@ -120,6 +140,9 @@ def main() -> None:
     for world, label in (("", "flat"), ("default", "rock field (default)")):
         for det in ("ode", "bullet"):
             print(f"{label:<22}{det:<10}{real_time_factor(world, det, seconds):>17.1f}x", flush=True)
+    print("\nsensor cost per sample at the default world's start pose (median wall ms, this machine)")
+    for name, ms in sensor_costs(3 if a.quick else 10).items():
+        print(f"{name:<36}{ms:>9.2f}", flush=True)
     scale = 0.1 if a.quick else 1.0
     print(f"\nwheel odometry drift over the figure-eight{' (first 10 %, --quick)' if a.quick else ''}, "
           f"default world, ODE, {a.speed:g} m/s, pure pursuit on ground truth")
