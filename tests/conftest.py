@@ -4,6 +4,7 @@ real `sojourn` processes."""
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import textwrap
@@ -13,8 +14,9 @@ import uuid
 from pathlib import Path
 
 import pytest
+import zenoh
 
-from sojourn.core import bus
+from sojourn.core import bus, codec
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -94,3 +96,50 @@ class GroundTruth:
     def stop(self) -> None:
         self._stop.set()
         self._thread.join()
+
+
+def run_file(tmp_path, namespace: str, port: int | str, body: str):
+    """A launch file for this test's namespace and port; ``body`` holds the rest (plugins, ...)."""
+    return write_launch(tmp_path, f"namespace: {namespace}\nbus: {{listen: [tcp/127.0.0.1:{port}]}}\n"
+                        + textwrap.dedent(body).lstrip())
+
+
+class Collector:
+    """Subscribes to a key and keeps the decoded messages."""
+
+    def __init__(self, session: zenoh.Session, key: str, msg_type):
+        self.items: list = []
+        self.lock = threading.Lock()
+        self.sub = session.declare_subscriber(key, lambda s: self._add(codec.decode(s.payload.to_bytes(), msg_type)))
+
+    def _add(self, msg) -> None:
+        with self.lock:
+            self.items.append(msg)
+
+    def __len__(self) -> int:
+        with self.lock:
+            return len(self.items)
+
+
+def stop_launcher(proc, sig=signal.SIGINT, timeout=20) -> str:
+    proc.send_signal(sig)
+    out, _ = proc.communicate(timeout=timeout)
+    return out
+
+
+def _try_open(endpoint):
+    try:
+        return bus.open_peer(endpoint)
+    except bus.BusError:
+        return None
+
+
+def joined(port: int, namespace: str, *nodes: str) -> zenoh.Session:
+    """A peer session on a launcher's bus, once the named nodes are up."""
+    session = wait_for(lambda: _try_open(f"tcp/127.0.0.1:{port}"), timeout=15, what="the launcher's bus")
+    wait_for(lambda: set(nodes) <= alive_nodes(session, namespace), timeout=15, what=f"{', '.join(nodes)} up")
+    return session
+
+
+def alive_nodes(session, ns) -> set[str]:
+    return {str(r.ok.key_expr).rsplit("/", 1)[1] for r in session.liveliness().get(f"{ns}/@node/*", timeout=1.0) if r.ok}

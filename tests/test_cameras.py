@@ -9,8 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import GroundTruth, start, wait_for, write_launch
-from test_launcher import Collector, joined, stop_launcher
+from conftest import Collector, GroundTruth, joined, run_file, start, stop_launcher, wait_for
 from test_mars_world import TINY, tiny_world
 from sojourn.core.tf import TfListener
 from sojourn.core.transforms import RigidTransform
@@ -263,8 +262,6 @@ def test_stereo_camera_infos_and_sun_shading(tiny_scene):
 # -- the depth camera as a process -----------------------------------------------------------
 
 LAUNCH = """
-namespace: {ns}
-bus: {{listen: [tcp/127.0.0.1:{port}]}}
 sigint_timeout_s: 3
 plugins:
   - {{name: tf, plugin: tf}}
@@ -277,7 +274,7 @@ plugins:
 def test_depth_camera_process_sees_the_rock_from_the_ground_truth_pose(tmp_path, namespace, port):
     world = tmp_path / "tiny.yaml"
     world.write_text(TINY)
-    proc = start("launch", str(write_launch(tmp_path, LAUNCH.format(ns=namespace, port=port, world=world))))
+    proc = start("launch", str(run_file(tmp_path, namespace, port, LAUNCH.format(world=world))))
     session, sender = None, None
     try:
         session = joined(port, namespace, "tf", "depth_camera")
@@ -317,8 +314,6 @@ def test_depth_camera_process_sees_the_rock_from_the_ground_truth_pose(tmp_path,
 
 
 STEREO_LAUNCH = """
-namespace: {ns}
-bus: {{listen: [tcp/127.0.0.1:{port}]}}
 sigint_timeout_s: 3
 plugins:
   - {{name: tf, plugin: tf}}
@@ -331,7 +326,7 @@ plugins:
 def test_stereo_camera_process_publishes_the_pair_with_its_calibration(tmp_path, namespace, port):
     world = tmp_path / "tiny.yaml"
     world.write_text(TINY)
-    proc = start("launch", str(write_launch(tmp_path, STEREO_LAUNCH.format(ns=namespace, port=port, world=world))))
+    proc = start("launch", str(run_file(tmp_path, namespace, port, STEREO_LAUNCH.format(world=world))))
     session, sender = None, None
     try:
         session = joined(port, namespace, "tf", "stereo_camera")

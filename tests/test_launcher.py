@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import signal
-import threading
 import time
 
 import numpy as np
@@ -12,7 +10,7 @@ import psutil
 import pytest
 import zenoh
 
-from conftest import sojourn, start, wait_for, write_launch
+from conftest import Collector, joined, run_file, sojourn, start, stop_launcher, wait_for, write_launch
 from sojourn.core import bus, codec
 from sojourn.core.tf import TfListener
 from sojourn.schemas import Clock, Image, LaserScan, PoseStamped
@@ -35,41 +33,11 @@ plugins:
 """
 
 
-def run_file(tmp_path, namespace: str, port: int | str, body: str):
-    """A launch file for this test's namespace and port; ``body`` holds the rest (plugins, ...)."""
-    import textwrap
-    return write_launch(tmp_path, f"namespace: {namespace}\nbus: {{listen: [tcp/127.0.0.1:{port}]}}\n"
-                        + textwrap.dedent(body).lstrip())
-
-
 def node_info(session: zenoh.Session, ns: str, name: str) -> dict:
     for r in session.get(bus.node_token_key(ns, name), timeout=2.0):
         if r.ok is not None:
             return json.loads(r.ok.payload.to_string())
     raise AssertionError(f"node {name} did not answer")
-
-
-class Collector:
-    """Subscribes to a key and keeps the decoded messages."""
-
-    def __init__(self, session: zenoh.Session, key: str, msg_type):
-        self.items: list = []
-        self.lock = threading.Lock()
-        self.sub = session.declare_subscriber(key, lambda s: self._add(codec.decode(s.payload.to_bytes(), msg_type)))
-
-    def _add(self, msg) -> None:
-        with self.lock:
-            self.items.append(msg)
-
-    def __len__(self) -> int:
-        with self.lock:
-            return len(self.items)
-
-
-def stop_launcher(proc, sig=signal.SIGINT, timeout=20) -> str:
-    proc.send_signal(sig)
-    out, _ = proc.communicate(timeout=timeout)
-    return out
 
 
 def descendants(proc) -> list[psutil.Process]:
@@ -87,24 +55,6 @@ def graph(tmp_path, namespace, port):
     if proc.poll() is None:
         proc.kill()
         proc.communicate()
-
-
-def _try_open(endpoint):
-    try:
-        return bus.open_peer(endpoint)
-    except bus.BusError:
-        return None
-
-
-def joined(port: int, namespace: str, *nodes: str) -> zenoh.Session:
-    """A peer session on a launcher's bus, once the named nodes are up."""
-    session = wait_for(lambda: _try_open(f"tcp/127.0.0.1:{port}"), timeout=15, what="the launcher's bus")
-    wait_for(lambda: set(nodes) <= _alive(session, namespace), timeout=15, what=f"{', '.join(nodes)} up")
-    return session
-
-
-def _alive(session, ns) -> set[str]:
-    return {str(r.ok.key_expr).rsplit("/", 1)[1] for r in session.liveliness().get(f"{ns}/@node/*", timeout=1.0) if r.ok}
 
 
 def test_graph_from_yaml_messages_tf_tools_and_clean_stop(graph):

@@ -8,8 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import GroundTruth, start, wait_for, write_launch
-from test_launcher import Collector, joined, stop_launcher
+from conftest import Collector, GroundTruth, joined, run_file, start, stop_launcher, wait_for
 from test_mars_world import TINY, tiny_world
 from sojourn.core.tf import TfListener
 from sojourn.core.transforms import RigidTransform, quat_from_rpy
@@ -60,8 +59,6 @@ def test_in_the_default_world_the_start_pose_sees_rocks_beyond_the_clear_circle(
 
 
 LAUNCH = """
-namespace: {ns}
-bus: {{listen: [tcp/127.0.0.1:{port}]}}
 sigint_timeout_s: 3
 plugins:
   - {{name: tf, plugin: tf}}
@@ -74,7 +71,7 @@ plugins:
 def test_lidar_process_scans_the_rock_from_the_ground_truth_pose(tmp_path, namespace, port):
     world = tmp_path / "tiny.yaml"
     world.write_text(TINY)
-    proc = start("launch", str(write_launch(tmp_path, LAUNCH.format(ns=namespace, port=port, world=world))))
+    proc = start("launch", str(run_file(tmp_path, namespace, port, LAUNCH.format(world=world))))
     session, sender = None, None
     try:
         session = joined(port, namespace, "tf", "lidar")

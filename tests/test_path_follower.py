@@ -10,14 +10,13 @@ import time
 import numpy as np
 import pytest
 
-from conftest import start, wait_for, write_launch
+from conftest import Collector, joined, run_file, start, wait_for
 from sojourn.core import codec
 from sojourn.plugins.mars_world.world import Figure8, WorldConfig, clear_distance
 from sojourn.plugins.path_follower.pursuit import Track, pursue, pursuit_omega
 from sojourn.plugins.path_follower.track import FIGURE8, figure8_points, load_track
 from sojourn.schemas import Header, Odometry, Path, Pose, Quaternion, Twist, Vector3
 from sojourn.schemas.nav import PoseWithCovariance
-from test_launcher import Collector, joined
 
 
 def drive(track: Track, x=0.0, y=0.0, yaw=0.0, *, speed=0.05, max_turn_rate=0.05, lookahead=1.0, dt=0.2,
@@ -142,8 +141,6 @@ def test_the_whole_figure8_with_the_thesis_settings_stays_in_the_corridor():
 # -- the plugin, a real process ----------------------------------------------------------------
 
 LAUNCH = """
-namespace: {ns}
-bus: {{listen: [tcp/127.0.0.1:{port}]}}
 sigint_timeout_s: 3
 plugins:
   - name: follower
@@ -193,7 +190,7 @@ def test_follower_process_drives_a_unicycle_along_a_short_track_and_stops(tmp_pa
     track = tmp_path / "l.yaml"
     track.write_text("frame: world\nwaypoints:\n" + "".join(
         f"  - [{x}, {y}]\n" for x, y in [(0, 0), (0.5, 0), (1, 0), (1.5, 0), (2, 0), (2, 0.5), (2, 1), (2, 1.5)]))
-    f = write_launch(tmp_path, LAUNCH.format(ns=namespace, port=port, track=track))
+    f = run_file(tmp_path, namespace, port, LAUNCH.format(track=track))
     proc = start("launch", str(f))
     session = None
     try:

@@ -7,12 +7,11 @@ import time
 
 import numpy as np
 
-from conftest import sojourn, start, wait_for
+from conftest import Collector, joined, run_file, sojourn, start, stop_launcher, wait_for
 from sojourn.core import bus, codec
 from sojourn.core.recording import read_messages
 from sojourn.plugins.sojourner import DriveCommand
 from sojourn.schemas import Odometry
-from test_launcher import Collector, joined, run_file, stop_launcher
 
 
 def test_recorded_drive_replays_into_the_odometry(tmp_path, namespace, port):

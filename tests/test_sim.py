@@ -17,7 +17,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import start, wait_for, write_launch
+from conftest import run_file, start, wait_for
 from sojourn.plugins.rover_controller.kinematics import wheel_commands
 from sojourn.plugins.sim.physics import RoverPhysics
 from sojourn.plugins.sojourner import STEER_JOINTS, WHEEL_JOINTS, RoverGeometry
@@ -132,8 +132,6 @@ def test_a_static_mesh_stops_the_rover(tmp_path):
 
 
 SIM_LAUNCH = """
-namespace: {ns}
-bus: {{listen: [tcp/127.0.0.1:{port}]}}
 sigint_timeout_s: 5
 clock: sim          # the simulator ignores it: it is the source of sim time
 plugins:
@@ -144,13 +142,13 @@ plugins:
 
 
 def test_sim_plugin_drives_on_the_bus_and_publishes_clock_ground_truth_joints_and_tf(tmp_path, namespace, port):
-    from test_launcher import Collector, joined, stop_launcher
+    from conftest import Collector, joined, stop_launcher
 
     from sojourn.core import codec
     from sojourn.plugins.sojourner import DriveCommand
     from sojourn.schemas import Clock, JointState, Odometry, TFMessage
 
-    proc = start("launch", str(write_launch(tmp_path, SIM_LAUNCH.format(ns=namespace, port=port))))
+    proc = start("launch", str(run_file(tmp_path, namespace, port, SIM_LAUNCH.format())))
     session = None
     try:
         session = joined(port, namespace, "sim")

@@ -160,8 +160,6 @@ def test_the_slip_varies_along_the_drive_and_grows_uphill_and_in_turns():
 
 
 SIM_WORLD_LAUNCH = """
-namespace: {ns}
-bus: {{listen: [tcp/127.0.0.1:{port}]}}
 sigint_timeout_s: 5
 plugins:
   - name: sim
@@ -174,12 +172,11 @@ plugins:
 def test_the_sim_plugin_loads_the_world_and_publishes_encoder_angles(tmp_path, namespace, port, rock_field):
     import subprocess
 
-    from conftest import ENV, SOJOURN, wait_for, write_launch
-    from test_launcher import Collector, joined, stop_launcher
+    from conftest import Collector, ENV, SOJOURN, joined, run_file, stop_launcher, wait_for
 
     from sojourn.schemas import JointState, Odometry
 
-    launch = write_launch(tmp_path, SIM_WORLD_LAUNCH.format(ns=namespace, port=port))
+    launch = run_file(tmp_path, namespace, port, SIM_WORLD_LAUNCH.format())
     proc = subprocess.Popen([*SOJOURN, "launch", str(launch)], env={**ENV, "SOJOURN_CACHE": str(tmp_path / "c")},
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     session = None

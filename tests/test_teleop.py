@@ -8,10 +8,9 @@ import subprocess
 
 import pytest
 
-from conftest import ENV, SOJOURN, wait_for
+from conftest import Collector, ENV, SOJOURN, alive_nodes, wait_for
 from sojourn.plugins.teleop import Drive, apply_key, parse_keys, twist_for
 from sojourn.schemas import Twist
-from test_launcher import Collector, _alive
 
 STEPS = dict(speed_step=0.01, turn_step=0.01, max_speed=0.05, max_turn_rate=0.03)
 
@@ -69,7 +68,7 @@ def test_keys_through_a_pty_drive_cmd_vel(router, namespace):
                             start_new_session=True)
     os.close(slave)
     try:
-        wait_for(lambda: "teleop" in _alive(session, namespace), timeout=15, what="teleop up")
+        wait_for(lambda: "teleop" in alive_nodes(session, namespace), timeout=15, what="teleop up")
 
         def latest() -> tuple[float, float]:
             with cmds.lock:

@@ -10,7 +10,7 @@ import threading
 import numpy as np
 import pytest
 
-from conftest import start, wait_for, write_launch
+from conftest import run_file, start, wait_for
 from sojourn.core import bus, codec
 from sojourn.core.tf import TfListener
 from sojourn.plugins.sojourner import STEER_JOINTS, WHEEL_JOINTS, RoverGeometry
@@ -191,8 +191,6 @@ def test_six_by_six_covariances():
 # --- the plugin as a process --------------------------------------------------------------------
 
 LAUNCH = """
-namespace: {ns}
-bus: {{listen: [tcp/127.0.0.1:{port}]}}
 sigint_timeout_s: 3
 plugins:
   - name: odometry
@@ -210,7 +208,7 @@ def _open(endpoint: str):
 
 def test_plugin_over_zenoh_publishes_odometry_and_tf(tmp_path, namespace, port):
     assert WheelOdometry.description().startswith("Dead-reckoning odometry")
-    proc = start("launch", str(write_launch(tmp_path, LAUNCH.format(ns=namespace, port=port))))
+    proc = start("launch", str(run_file(tmp_path, namespace, port, LAUNCH.format())))
     session = None
     try:
         session = wait_for(lambda: _open(f"tcp/127.0.0.1:{port}"), timeout=15, what="the launcher's bus")
