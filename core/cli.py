@@ -450,7 +450,21 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("action", choices=["export", "check"])
     sc.add_argument("dir", nargs="?", default=str(Path(__file__).resolve().parents[1] / "schemas" / "json"))
     sc.set_defaults(func=cmd_schemas)
+    _plugin_commands(sub)
     return p
+
+
+def _plugin_commands(sub) -> None:
+    """Subcommands that installed packages add through the ``sojourn.commands`` entry-point
+    group: each entry point is a function that takes the subparsers and adds its own (keep its
+    module light: it is imported on every ``sojourn`` call). A broken one is reported, not fatal."""
+    from importlib.metadata import entry_points
+
+    for ep in sorted(entry_points(group="sojourn.commands"), key=lambda e: e.name):
+        try:
+            ep.load()(sub)
+        except Exception as e:  # noqa: BLE001 - a third-party bug must not take the CLI down
+            print(f"sojourn: command {ep.name!r} ({ep.value}) failed to load: {e}", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
