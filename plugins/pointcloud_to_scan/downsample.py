@@ -1,0 +1,46 @@
+"""Stage 3: down-sampling (thesis §4.5.3): a random fraction of the points, then one point per
+grid cell, the mean of the points in it (MATLAB's ``pcdownsample`` 'random' then 'gridAverage').
+
+Random sampling is cheap and cuts the count by a fixed factor; grid averaging then evens the
+density out (near surfaces are seen by many more pixels than far ones) and smooths depth noise.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class DownsampleConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    random_fraction: float = Field(0.05, gt=0, le=1, description="fraction of the points kept at random "
+                                   "(1: all); at least one point is kept of a non-empty cloud")
+    grid_cell_m: float = Field(0.05, ge=0, description="edge of the averaging grid's cubic cells, m "
+                               "(0: no grid averaging)")
+    seed: int = Field(0, description="seed of the random sampling: the same seed keeps the same points")
+
+
+def random_sample(points: np.ndarray, fraction: float, rng: np.random.Generator) -> np.ndarray:
+    """``ceil(fraction · N)`` points drawn without replacement, in their original order."""
+    if fraction >= 1 or len(points) == 0:
+        return points
+    keep = rng.choice(len(points), math.ceil(fraction * len(points)), replace=False)
+    return points[np.sort(keep)]
+
+
+def grid_average(points: np.ndarray, cell_m: float) -> np.ndarray:
+    """One point per occupied cubic cell of edge ``cell_m``: the mean of the points in it."""
+    if cell_m <= 0 or len(points) == 0:
+        return points
+    cells = np.floor(points / cell_m).astype(np.int64)
+    _, cell_of, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+    sums = np.zeros((len(counts), 3))
+    np.add.at(sums, cell_of.ravel(), points)
+    return (sums / counts[:, None]).astype(points.dtype)
+
+
+def downsample(points: np.ndarray, cfg: DownsampleConfig, rng: np.random.Generator) -> np.ndarray:
+    return grid_average(random_sample(points, cfg.random_fraction, rng), cfg.grid_cell_m)
