@@ -8,6 +8,8 @@
 #   # short/fast profile: 4× the speed and the turn rate (same 1 m turn radius), no pacing:
 #   sojourn launch launch/record_figure8.yaml --arg rtf=0 --arg speed=0.2 --arg max_turn=0.2 \
 #       --arg out=runs/figure8/fast.mcap
+#   # lockstep: unpaced, but every sensor sample is taken, on its schedule (the sim waits for it):
+#   sojourn launch launch/record_figure8.yaml --arg rtf=0 --arg lockstep=true
 #   # steer by the wheel odometry's estimate instead of the ground truth, twice round:
 #   sojourn launch launch/record_figure8.yaml --arg pose=odom --arg laps=2
 name: record_figure8
@@ -15,6 +17,7 @@ namespace: rover
 clock: sim                      # every plugin follows the simulator's clock ...
 args:
   rtf: 1.0                      # real-time factor; 0 = as fast as possible
+  lockstep: false               # true: the sim waits for each sensor sample (use with rtf=0)
   out: runs/figure8/figure8.mcap
   speed: 0.05                   # m/s
   max_turn: 0.05                # rad/s; keep speed/max_turn <= ~1 m (the loops' radius is 4 m)
@@ -28,6 +31,8 @@ plugins:
     clock: wall                 # ... which itself runs on wall time
     params:
       real_time_factor: "${rtf}"
+      lockstep: "${lockstep}"
+      lockstep_wait_for: [lidar, depth_camera, stereo_camera]   # in lockstep: started once these are up
       world: "${world}"
       # Martian encoders: 1024 ticks per turn and wheel slip that grows on slopes and in turns
       # (bench/sim.py: metres of odometry error over the figure-eight, like the thesis's 4.04 m).

@@ -6,9 +6,11 @@ import os
 import sys
 import time
 
+import numpy as np
 from pydantic import BaseModel, Field
 
 from sojourn.core.plugin import Input, Output, Plugin
+from sojourn.plugins.sojourner import DriveCommand
 from sojourn.schemas import Header, LaserScan, PoseStamped
 
 
@@ -94,3 +96,46 @@ class Logger(Plugin):
 
 
 __all__ = ["Crasher", "Logger", "Relay", "SlowSink", "Stubborn", "Ticker"]
+
+
+class SlowSampler(Plugin):
+    """A lockstep member that takes `delay_s` of wall time per sample (every `period_s` of sim
+    time) and publishes the sample's stamp on `sample`; with `die_at_s` > 0 the process ends
+    (status 3) at its first sample at or after that sim time."""
+
+    class Params(BaseModel):
+        period_s: float = Field(0.25, gt=0)
+        delay_s: float = Field(0.2, ge=0)
+        die_at_s: float = 0.0
+
+    outputs = {"sample": Output(PoseStamped)}
+
+    def on_start(self) -> None:
+        from sojourn.core.lockstep import SampleSchedule
+        self.schedule = SampleSchedule(self, self.params.period_s, self.sample)
+
+    def sample(self, stamp: int) -> None:
+        if 0 < self.params.die_at_s <= stamp / 1e9:
+            sys.stdout.flush()
+            os._exit(3)
+        time.sleep(self.params.delay_s)
+        self.publish("sample", PoseStamped(header=Header(stamp=stamp)))
+
+
+class LockstepDriver(Plugin):
+    """A lockstep member that commands every wheel at `wheel_velocity` (rad/s, no steering) at each of
+    its sample times, before acknowledging it: an open-loop drive that is the same in every run."""
+
+    class Params(BaseModel):
+        period_s: float = Field(0.1, gt=0)
+        wheel_velocity: float = 3.0
+
+    outputs = {"drive": Output(DriveCommand)}
+
+    def on_start(self) -> None:
+        from sojourn.core.lockstep import SampleSchedule
+        self.schedule = SampleSchedule(self, self.params.period_s, self.drive)
+
+    def drive(self, stamp: int) -> None:
+        self.publish("drive", DriveCommand(header=Header(stamp=stamp), wheel_velocity=np.full(6, self.params.wheel_velocity),
+                                           steering_angle=np.zeros(4)))

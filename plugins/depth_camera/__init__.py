@@ -22,10 +22,10 @@ import math
 import numpy as np
 from pydantic import BaseModel, Field, model_validator
 
-from sojourn.core.plugin import Output, Plugin
-from sojourn.core.tf import PoseAtStamp, to_msg
+from sojourn.core.plugin import Output
 from sojourn.core.transforms import RigidTransform, quat_from_rpy
-from sojourn.plugins.mars_world import DEFAULT_WORLD, build_meshes, load_world, raycasting_scene
+from sojourn.plugins.mars_world import DEFAULT_WORLD
+from sojourn.plugins.mars_world.sensor import RayCastSensor
 from sojourn.schemas import CameraInfo, Header, Image, PointCloud
 
 #: A camera link (x forward, y left, z up) to its optical frame (z forward, x right, y down).
@@ -128,7 +128,7 @@ class DepthRenderer:
         return image, points
 
 
-class DepthCamera(Plugin):
+class DepthCamera(RayCastSensor):
     """Simulated RealSense D435 depth camera in the mars_world meshes, following the rover's ground
     truth on TF; publishes a PointCloud in its optical frame (and the depth image, optionally)."""
 
@@ -161,21 +161,15 @@ class DepthCamera(Plugin):
 
     outputs = {"points": Output(PointCloud), "depth": Output(Image), "camera_info": Output(CameraInfo)}
 
-    def on_start(self) -> None:
-        p = self.params
-        self.renderer = DepthRenderer(raycasting_scene(build_meshes(load_world(p.world))), p)
-        stamp = self.now()
-        self.send_transforms([to_msg(p.base_frame, p.link_frame, stamp, self.renderer.mount),
-                              to_msg(p.link_frame, p.frame_id, stamp, OPTICAL_FROM_LINK)], static=True)
-        # Listen from now on: a listener's first catch-up with the tree takes a moment.
-        self.pose = PoseAtStamp(self.tf, self.log, p.world_frame, p.base_frame, p.tf_timeout_s, "frames")
-        self.every(1.0 / p.rate_hz, self.sample)
+    samples_are = "frames"
 
-    def sample(self) -> None:
-        p, stamp = self.params, self.now()
-        base = self.pose(stamp)  # the ground truth at the sample's stamp, if it has arrived
-        if base is None:
-            return
+    def setup(self, scene) -> list[tuple[str, str, RigidTransform]]:
+        p = self.params
+        self.renderer = DepthRenderer(scene, p)
+        return [(p.base_frame, p.link_frame, self.renderer.mount), (p.link_frame, p.frame_id, OPTICAL_FROM_LINK)]
+
+    def sample_at(self, stamp: int, base: RigidTransform) -> None:
+        p = self.params
         depth, points = self.renderer.render(base)
         header = Header(stamp=stamp, frame_id=p.frame_id)
         self.publish("points", PointCloud(header=header, points=points))

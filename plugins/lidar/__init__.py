@@ -14,10 +14,10 @@ import math
 import numpy as np
 from pydantic import BaseModel, Field
 
-from sojourn.core.plugin import Output, Plugin
-from sojourn.core.tf import PoseAtStamp, to_msg
+from sojourn.core.plugin import Output
 from sojourn.core.transforms import RigidTransform, quat_from_rpy
-from sojourn.plugins.mars_world import DEFAULT_WORLD, build_meshes, load_world, raycasting_scene
+from sojourn.plugins.mars_world import DEFAULT_WORLD
+from sojourn.plugins.mars_world.sensor import RayCastSensor
 from sojourn.schemas import Header, LaserScan
 
 
@@ -32,7 +32,7 @@ def cast_scan(scene, world_from_sensor: RigidTransform, bearings: np.ndarray) ->
     return scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy().astype(np.float64)
 
 
-class Lidar(Plugin):
+class Lidar(RayCastSensor):
     """Simulated RPLiDAR A1 in the mars_world meshes, following the rover's ground truth on TF."""
 
     class Params(BaseModel):
@@ -53,24 +53,19 @@ class Lidar(Plugin):
         tf_timeout_s: float = Field(0.05, ge=0, description="wall time to wait for the pose at a sample's stamp")
 
     outputs = {"scan": Output(LaserScan)}
+    samples_are = "scans"
 
-    def on_start(self) -> None:
+    def setup(self, scene) -> list[tuple[str, str, RigidTransform]]:
         p = self.params
-        self.scene = raycasting_scene(build_meshes(load_world(p.world)))
+        self.scene = scene
         self.rng = np.random.default_rng(p.seed)
         half = math.radians(p.fov_deg) / 2
         self.bearings = np.linspace(-half, half, p.samples, endpoint=p.fov_deg < 360)
         self.mount = RigidTransform(np.array(p.mount_xyz), quat_from_rpy(*p.mount_rpy))
-        self.send_transforms([to_msg(p.base_frame, p.frame_id, self.now(), self.mount)], static=True)
-        # Listen from now on: a listener's first catch-up with the tree takes a moment.
-        self.pose = PoseAtStamp(self.tf, self.log, p.world_frame, p.base_frame, p.tf_timeout_s, "scans")
-        self.every(1.0 / p.rate_hz, self.sample)
+        return [(p.base_frame, p.frame_id, self.mount)]
 
-    def sample(self) -> None:
-        p, stamp = self.params, self.now()
-        base = self.pose(stamp)  # the ground truth at the sample's stamp, if it has arrived
-        if base is None:
-            return
+    def sample_at(self, stamp: int, base: RigidTransform) -> None:
+        p = self.params
         ranges = cast_scan(self.scene, base @ self.mount, self.bearings)
         if p.noise_sigma:
             ranges += self.rng.normal(0.0, p.noise_sigma, ranges.shape)

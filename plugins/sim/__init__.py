@@ -22,8 +22,16 @@ wheel odometry metres of drift over a figure-eight (bench/sim.py, docs/benchmark
     slip: {mean: 0.03, sigma: 0.01, correlation_m: 2.0, slope_gain: 0.3, turn_gain: 0.05, seed: 1}
     # and on wheel_odometry: radius_scale: 1.015 (the calibration error)
 
-Not done yet (see issue 3): the lockstep mode, in which the simulator would wait for each
-sensor's sample before stepping past its time.
+Lockstep (``lockstep: true``, :mod:`sojourn.core.lockstep`): the simulator steps to each due
+sample time of the nodes that announce a sample schedule (the lidar and cameras do), publishes
+the ground truth, joint states, TF and clock of that time, and waits until each of them has
+acknowledged its sample before stepping on; so no sample is dropped however slow a sensor is,
+and each is taken exactly on its schedule. It first waits for the nodes named in
+``lockstep_wait_for`` to announce themselves; others join whenever they announce. A node that ends
+is dropped from the set (logged as an error) and the run goes on; one that is late by
+``lockstep_timeout_s`` is logged as an error, by name, and waited for. The control loop (follower,
+controller) is not part of the handshake: a closed-loop drive still depends on when its commands
+arrive, in sim time.
 """
 
 from __future__ import annotations
@@ -35,6 +43,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, Field
 
+from sojourn.core import codec
 from sojourn.core.plugin import Input, Output, Plugin
 from sojourn.core.tf import to_msg
 from sojourn.core.transforms import RigidTransform
@@ -85,6 +94,13 @@ class Sim(Plugin):
         urdf: str = Field("", description="the rover's URDF; empty: the packaged rover.urdf")
         static_meshes: list[StaticMesh] = Field(default_factory=list,
                                                 description="extra static meshes (rocks) in world coordinates")
+        lockstep: bool = Field(False, description="wait for each announced sensor's sample before stepping "
+                                                  "past its time (see sojourn.core.lockstep)")
+        lockstep_wait_for: list[str] = Field(default_factory=list,
+                                             description="lockstep: node names that must announce their sample "
+                                                         "schedule before the first step; others join when they do")
+        lockstep_timeout_s: float = Field(10.0, gt=0, description="lockstep: wall seconds a sensor may be late "
+                                                                  "before it is logged as an error (by name)")
 
     inputs = {"drive": Input(DriveCommand, queue=1)}   # only the newest command matters
     outputs = {"clock": Output(Clock), "ground_truth": Output(Odometry), "joint_states": Output(JointState)}
@@ -103,6 +119,17 @@ class Sim(Plugin):
         self._command: tuple[np.ndarray, np.ndarray] | None = None
         self._error: BaseException | None = None
         self._stop = threading.Event()
+        self.gate = None
+        self.lockstep_waits, self.lockstep_wait_s = 0, 0.0
+        if p.lockstep:
+            from sojourn.core.lockstep import LockstepGate
+            self.gate = LockstepGate(self.session, self.namespace, self.log, self.sim_ns, p.lockstep_timeout_s)
+            # Commands are taken as they arrive, on Zenoh's thread, not when the main loop gets to
+            # them: a lockstep member that publishes a command before acknowledging a sample time
+            # (they come over one link, in order) has it applied from that time on.
+            self._drive_sub = self.session.declare_subscriber(self.key("drive"), self._on_drive_sample)
+            self.log.info("lockstep: waiting for each sensor's sample%s", f"; starts once {', '.join(p.lockstep_wait_for)} "
+                          "announced" if p.lockstep_wait_for else "")
         self.log.info("sim up: step %.4f s, real-time factor %s, gravity %s, μ %.2f, %s, world %s, "
                       "%d static meshes, encoders %s ticks, slip %s",
                       p.step_s, p.real_time_factor if p.real_time_factor > 0 else "max",
@@ -118,10 +145,24 @@ class Sim(Plugin):
     def on_stop(self) -> None:
         self._stop.set()
         self._thread.join(timeout=5)
+        if self.gate is not None:
+            self.gate.close()
+            self.log.info("lockstep: waited at %d sample times, %.1f s of wall time in all, up to t=%.3f s",
+                          self.lockstep_waits, self.lockstep_wait_s, self.sim_ns() / 1e9)
         if self._error is not None:
             raise RuntimeError("the physics loop failed") from self._error
 
     def on_drive(self, msg: DriveCommand) -> None:
+        if self.gate is None:
+            self.take_command(msg)
+
+    def _on_drive_sample(self, sample) -> None:  # Zenoh thread, lockstep only
+        try:
+            self.take_command(codec.decode(sample.payload.to_bytes(), DriveCommand))
+        except codec.DecodeError as e:
+            self.log.warning("dropped an invalid drive command on %s: %s", sample.key_expr, e)
+
+    def take_command(self, msg: DriveCommand) -> None:
         if not (np.all(np.isfinite(msg.wheel_velocity)) and np.all(np.isfinite(msg.steering_angle))):
             self.log.warning("ignored a drive command with non-finite values")
             return
@@ -142,6 +183,8 @@ class Sim(Plugin):
                 request_stop()
 
     def _loop(self) -> None:
+        if self.gate is not None and not self.gate.wait_for_members(self.params.lockstep_wait_for, self._stop):
+            return
         rtf = self.params.real_time_factor
         wall0, steps0 = time.monotonic(), self.steps
         behind_logged = False
@@ -171,10 +214,19 @@ class Sim(Plugin):
             self.physics.command(*command)
         self.physics.step()
         self.steps += 1
-        if self.steps % self.clock_every == 0:
-            self.publish("clock", Clock(clock=self.sim_ns()))
-        if self.steps % self.publish_every == 0:
+        now = self.sim_ns()
+        due = self.gate.next_due(now - self.step_ns) if self.gate is not None else None
+        at_due = due is not None and due <= now
+        # The state before the clock: a sensor woken by the clock finds the pose of its time on TF.
+        if at_due or self.steps % self.publish_every == 0:
             self.publish_state()
+        if at_due or self.steps % self.clock_every == 0:
+            self.publish("clock", Clock(clock=now))
+        if at_due:
+            t = time.monotonic()
+            self.gate.wait(due, self._stop)
+            self.lockstep_waits += 1
+            self.lockstep_wait_s += time.monotonic() - t
 
     def publish_state(self) -> None:
         p, stamp = self.params, self.sim_ns()

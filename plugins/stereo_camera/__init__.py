@@ -22,13 +22,13 @@ import math
 import numpy as np
 from pydantic import BaseModel, Field
 
-from sojourn.core.plugin import Output, Plugin
-from sojourn.core.tf import PoseAtStamp, to_msg
+from sojourn.core.plugin import Output
 from sojourn.core.transforms import RigidTransform
 from sojourn.plugins.depth_camera import (
     OPTICAL_FROM_LINK, camera_info, cast_pinhole, intrinsics, mount_transform, pixel_rays,
 )
-from sojourn.plugins.mars_world import DEFAULT_WORLD, build_meshes, load_world, raycasting_scene
+from sojourn.plugins.mars_world import DEFAULT_WORLD
+from sojourn.plugins.mars_world.sensor import RayCastSensor
 from sojourn.schemas import CameraInfo, Header, Image
 
 #: Value-noise octaves of the albedo: (cell size in m, weight). From rock-sized blotches down to
@@ -131,7 +131,7 @@ class StereoRenderer:
                                      tx=-self.k[0, 0] * p.baseline_m)}
 
 
-class StereoCamera(Plugin):
+class StereoCamera(RayCastSensor):
     """Simulated T265-like stereo pair (64 mm baseline) rendering grey images of the mars_world
     meshes with a world-fixed texture and sun shading, following the rover's ground truth on TF."""
 
@@ -167,25 +167,16 @@ class StereoCamera(Plugin):
                "left_info": Output(CameraInfo, key="left/camera_info"),
                "right_info": Output(CameraInfo, key="right/camera_info")}
 
-    def on_start(self) -> None:
-        p = self.params
-        self.renderer = r = StereoRenderer(raycasting_scene(build_meshes(load_world(p.world))), p)
-        stamp = self.now()
-        self.send_transforms([
-            to_msg(p.base_frame, p.link_frame, stamp, r.mount),
-            to_msg(p.link_frame, p.left_link, stamp, r.eyes["left"]),
-            to_msg(p.link_frame, p.right_link, stamp, r.eyes["right"]),
-            to_msg(p.left_link, p.left_frame, stamp, OPTICAL_FROM_LINK),
-            to_msg(p.right_link, p.right_frame, stamp, OPTICAL_FROM_LINK)], static=True)
-        # Listen from now on: a listener's first catch-up with the tree takes a moment.
-        self.pose = PoseAtStamp(self.tf, self.log, p.world_frame, p.base_frame, p.tf_timeout_s, "images")
-        self.every(1.0 / p.rate_hz, self.sample)
+    samples_are = "images"
 
-    def sample(self) -> None:
-        stamp = self.now()
-        base = self.pose(stamp)  # the ground truth at the sample's stamp, if it has arrived
-        if base is None:
-            return
+    def setup(self, scene) -> list[tuple[str, str, RigidTransform]]:
+        p = self.params
+        self.renderer = r = StereoRenderer(scene, p)
+        return [(p.base_frame, p.link_frame, r.mount), (p.link_frame, p.left_link, r.eyes["left"]),
+                (p.link_frame, p.right_link, r.eyes["right"]), (p.left_link, p.left_frame, OPTICAL_FROM_LINK),
+                (p.right_link, p.right_frame, OPTICAL_FROM_LINK)]
+
+    def sample_at(self, stamp: int, base: RigidTransform) -> None:
         images, infos = self.renderer.render(base), self.renderer.camera_infos(stamp)
         for side in ("left", "right"):
             self.publish(f"{side}_image", Image.from_array(images[side], "mono8", infos[side].header))

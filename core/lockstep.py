@@ -1,0 +1,212 @@
+"""Lockstep: a simulator that waits for each sampling node's sample before stepping past its time.
+
+Without it, a simulator stepping as fast as it can outruns slow sensors, which then drop samples;
+how many depends on the machine. In lockstep the recording is the same on a slow machine and a
+fast one: every sample happens, at exactly its scheduled time, from the state of that time.
+
+The handshake, over plain Zenoh (``@`` keys, which no ``**`` wildcard — so no recorder — sees):
+
+- A sampling node (:class:`SampleSchedule`) samples at every ``phase + k·period`` of sim time and
+  announces that schedule with a liveliness token ``<ns>/@lockstep/<node>/<period_ns>/<phase_ns>``.
+  The token goes when the node does, however it ends, so the stepper learns of a death at once.
+- After each sample it acknowledges the sample's stamp on ``<ns>/@lockstep/<node>`` (8 bytes,
+  little-endian ns). It always does, so whether a run is in lockstep is the stepper's setting alone.
+- The stepper (:class:`LockstepGate`, used by the ``sim`` plugin) steps to the next due sample
+  time of any announced node, publishes the clock (and its state) for that time, and waits until
+  every node due then has acknowledged it. A node that announces late is waited for from its
+  announcement on; one whose token goes is dropped from the set with an error, and the run goes on.
+  A wait longer than the timeout is logged as an error naming the late nodes, again at every
+  further timeout; the stepper keeps waiting (a live node that is merely slow must not lose
+  samples, or lockstep would mean nothing).
+
+Nothing here knows of rovers: any node that samples on the sim clock can take part.
+"""
+
+from __future__ import annotations
+
+import struct
+import threading
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable
+
+import zenoh
+
+from sojourn.core import bus
+from sojourn.core.clock import CLOCK_KEY
+
+if TYPE_CHECKING:
+    from sojourn.core.plugin import Plugin
+
+PREFIX = "@lockstep"
+_ACK = struct.Struct("<q")
+
+
+def ack_key(namespace: str, node: str) -> str:
+    return f"{namespace}/{PREFIX}/{node}"
+
+
+def schedule_key(namespace: str, node: str, period_ns: int, phase_ns: int) -> str:
+    return f"{namespace}/{PREFIX}/{node}/{period_ns}/{phase_ns}"
+
+
+def grid_floor(t_ns: int, period_ns: int, phase_ns: int) -> int:
+    """The latest ``phase + k·period`` at or before ``t_ns``."""
+    return phase_ns + (t_ns - phase_ns) // period_ns * period_ns
+
+
+class SampleSchedule:
+    """Calls ``sample(stamp_ns)`` at every ``phase + k·period`` of the node's clock, on the node's
+    main thread, and acknowledges each stamp for a lockstep stepper.
+
+    On sim time it follows the Clock messages: each one at or past the next due time fires the
+    latest due time up to it, stamped with that time (not the clock's), so stamps lie exactly on
+    the schedule. Free-running, a sample that a slow sampler could not take in time is skipped
+    (counted in ``missed``); in lockstep none is, because the clock waits at each due time. The
+    first sample is the first due time at or after the first Clock message seen.
+    On wall time (no simulator to step) it is a plain timer stamped with the wall clock."""
+
+    def __init__(self, plugin: "Plugin", period_s: float, sample: Callable[[int], None], phase_s: float = 0.0):
+        if period_s <= 0:
+            raise ValueError(f"a sample period must be positive, not {period_s}")
+        self.plugin, self.sample = plugin, sample
+        self.period_ns, self.phase_ns = round(period_s * 1e9), round(phase_s * 1e9) % round(period_s * 1e9)
+        self.last: int | None = None      # stamp of the latest sample taken (or the one before the first)
+        self.taken = self.missed = 0
+        rt = plugin._rt
+        if not rt.clock.is_sim:
+            plugin.every(period_s, lambda: self._take(plugin.now()))
+            return
+        ns, session = plugin.namespace, plugin.session
+        self._ack = session.declare_publisher(ack_key(ns, plugin.name))
+        from sojourn.schemas import Clock
+        # Keep-last 1: only the newest time matters; the clock is held at a due time in lockstep.
+        plugin.subscribe(bus.resolve_key(ns, CLOCK_KEY), self._on_clock, type=Clock, queue=1)
+        # Announce after subscribing, so no time the stepper waits for can pass unseen.
+        self._token = session.liveliness().declare_token(
+            schedule_key(ns, plugin.name, self.period_ns, self.phase_ns))
+
+    def _on_clock(self, msg) -> None:
+        now = msg.clock
+        due = grid_floor(now, self.period_ns, self.phase_ns)
+        if self.last is None or due < self.last - self.period_ns:   # the first clock, or a replay restarted
+            # The first sample is the first due time at or after this clock.
+            self.last = due - self.period_ns if due == now else due
+        if due <= self.last:
+            return
+        self.missed += (due - self.last) // self.period_ns - 1
+        self._take(due)
+        self._ack.put(_ACK.pack(due))
+
+    def _take(self, stamp: int) -> None:
+        self.last = stamp
+        self.taken += 1
+        self.sample(stamp)
+
+
+@dataclass
+class _Member:
+    period_ns: int
+    phase_ns: int
+    since_ns: int         # due times after this are waited for
+    acked_ns: int = -1
+
+    def due_after(self, t_ns: int) -> int:
+        return grid_floor(max(t_ns, self.since_ns), self.period_ns, self.phase_ns) + self.period_ns
+
+    def is_due(self, t_ns: int) -> bool:
+        return t_ns > self.since_ns and (t_ns - self.phase_ns) % self.period_ns == 0
+
+
+class LockstepGate:
+    """The stepper's side: who samples when, and the wait for their acknowledgements.
+    ``now_ns()`` is the stepper's current sim time (read when a node announces itself)."""
+
+    def __init__(self, session: zenoh.Session, namespace: str, log, now_ns: Callable[[], int],
+                 timeout_s: float = 10.0):
+        self.log, self.now_ns, self.timeout_s = log, now_ns, timeout_s
+        self.members: dict[str, _Member] = {}
+        self.dropped: list[str] = []
+        self._cond = threading.Condition()
+        base = f"{namespace}/{PREFIX}"
+        self._acks = session.declare_subscriber(f"{base}/*", self._on_ack)
+        self._tokens = session.liveliness().declare_subscriber(f"{base}/*/*/*", self._on_token, history=True)
+
+    def _on_token(self, sample: zenoh.Sample) -> None:  # Zenoh thread
+        *_, node, period, phase = str(sample.key_expr).split("/")
+        with self._cond:
+            if sample.kind == zenoh.SampleKind.DELETE:
+                if self.members.pop(node, None) is not None:
+                    self.dropped.append(node)
+                    self.log.error("lockstep: %s has gone (its process ended); dropped from the set, the run "
+                                   "goes on without its samples", node)
+            else:
+                try:
+                    member = _Member(int(period), int(phase), self.now_ns())
+                    if member.period_ns <= 0:
+                        raise ValueError
+                except ValueError:
+                    self.log.error("lockstep: ignored %s: its period and phase %r, %r are not ns", node, period, phase)
+                    return
+                self.members[node] = member
+                self.log.info("lockstep: %s samples every %.3f s (phase %.3f s), waited for after t=%.3f s",
+                              node, member.period_ns / 1e9, member.phase_ns / 1e9, member.since_ns / 1e9)
+            self._cond.notify_all()
+
+    def _on_ack(self, sample: zenoh.Sample) -> None:  # Zenoh thread
+        node = str(sample.key_expr).rsplit("/", 1)[1]
+        try:
+            (stamp,) = _ACK.unpack(sample.payload.to_bytes())
+        except struct.error:
+            self.log.warning("lockstep: ignored a malformed acknowledgement from %s", node)
+            return
+        with self._cond:
+            member = self.members.get(node)
+            if member is not None and stamp > member.acked_ns:
+                member.acked_ns = stamp
+                self._cond.notify_all()
+
+    def wait_for_members(self, names: list[str], stop: threading.Event) -> bool:
+        """Block until every named node has announced its schedule; False if stopped first."""
+        t0 = last_log = time.monotonic()
+        with self._cond:
+            while not stop.is_set():
+                missing = sorted(set(names) - set(self.members))
+                if not missing:
+                    return True
+                if time.monotonic() - last_log >= self.timeout_s:
+                    last_log = time.monotonic()
+                    self.log.warning("lockstep: still waiting (%.1f s) for %s to announce before starting",
+                                     last_log - t0, ", ".join(missing))
+                self._cond.wait(0.1)
+        return False
+
+    def next_due(self, after_ns: int) -> int | None:
+        """The earliest sample time after ``after_ns`` of any member; None with no members."""
+        with self._cond:
+            return min((m.due_after(after_ns) for m in self.members.values()), default=None)
+
+    def wait(self, stamp_ns: int, stop: threading.Event) -> list[str]:
+        """Block until every member due at ``stamp_ns`` has acknowledged it (or gone, or ``stop``).
+        Returns the nodes that were waited for."""
+        t0 = last_log = time.monotonic()
+        with self._cond:
+            due = [n for n, m in self.members.items() if m.is_due(stamp_ns)]
+            while not stop.is_set():
+                late = [n for n in due if n in self.members and self.members[n].acked_ns < stamp_ns]
+                if not late:
+                    return due
+                if time.monotonic() - last_log >= self.timeout_s:
+                    last_log = time.monotonic()
+                    self.log.error("lockstep: LATE: %s has not acknowledged its sample at t=%.3f s after %.1f s "
+                                   "(still waiting; a node that ends is dropped)",
+                                   ", ".join(late), stamp_ns / 1e9, last_log - t0)
+                self._cond.wait(0.2)
+        return due
+
+    def close(self) -> None:
+        for sub in (self._acks, self._tokens):
+            try:
+                sub.undeclare()
+            except zenoh.ZError:
+                pass

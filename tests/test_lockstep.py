@@ -1,0 +1,90 @@
+"""Lockstep over real processes: the simulator, unpaced, waits for a deliberately slow sensor, so it
+still gets every sample exactly on its schedule; two runs record the same lidar scans; a sensor
+that dies is dropped and the run goes on."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from conftest import Collector, joined, run_file, start, stop_launcher, wait_for
+from test_mars_world import TINY
+from sojourn.core import lockstep
+from sojourn.schemas import LaserScan, PoseStamped
+
+LAUNCH = """
+sigint_timeout_s: 3
+clock: sim
+plugins:
+  - name: sim
+    plugin: sim
+    clock: wall
+    params:
+      real_time_factor: 0          # as fast as it can: only lockstep holds it back
+      start_x: -2.0
+      lockstep: {lockstep}
+      lockstep_wait_for: [lidar, slow, dies, driver, probe]
+      lockstep_timeout_s: 0.1      # the slow sampler is late at every sample: logged
+  - name: lidar
+    plugin: lidar
+    params: {{world: {world}, rate_hz: 10, seed: 4}}
+  - name: slow
+    plugin: fixture_plugins:SlowSampler
+    params: {{period_s: 0.25, delay_s: 0.2}}
+  - name: dies
+    plugin: fixture_plugins:SlowSampler
+    params: {{period_s: 0.1, delay_s: 0.0, die_at_s: 1.0}}
+    remap: {{sample: dies/sample}}
+  - name: driver
+    plugin: fixture_plugins:LockstepDriver
+    params: {{wheel_velocity: 3.0}}
+"""
+
+END_S = 3.0
+
+
+def run(tmp_path, namespace, port, lock: bool = True) -> tuple[dict[int, np.ndarray], list[int], str]:
+    """One run until sim time END_S: the lidar's ranges by stamp, the slow sampler's stamps, the output."""
+    world = tmp_path / "tiny.yaml"
+    world.write_text(TINY)
+    proc = start("launch", str(run_file(tmp_path, namespace, port,
+                                        LAUNCH.format(world=world, lockstep=str(lock).lower()))))
+    session = None
+    try:
+        session = joined(port, namespace, "sim")
+        scans = Collector(session, f"{namespace}/scan", LaserScan)
+        slow = Collector(session, f"{namespace}/sample", PoseStamped)
+        # This test is a lockstep member too, with no sample before the end: the simulator starts
+        # only once it has announced itself, i.e. once the collectors above are listening.
+        token = session.liveliness().declare_token(lockstep.schedule_key(namespace, "probe", 10**12, 0))
+        last = lambda c: c.items[-1].header.stamp if len(c) else 0  # noqa: E731
+        wait_for(lambda: min(last(scans), last(slow)) >= END_S * 1e9, timeout=40, what=f"samples up to {END_S} s")
+        token.undeclare()
+    finally:
+        if session is not None:
+            session.close()
+        out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
+    ranges = {s.header.stamp: np.asarray(s.ranges) for s in scans.items if s.header.stamp <= END_S * 1e9}
+    return ranges, [s.header.stamp for s in slow.items if s.header.stamp <= END_S * 1e9], out
+
+
+def test_lockstep_gives_a_slow_sensor_every_sample_and_two_runs_the_same_scans(tmp_path, namespace, port):
+    scans, slow, out = run(tmp_path, namespace, port)
+    # Every sample, exactly on the schedule: lidar at 10 Hz, the slow sampler (0.2 s of wall time
+    # per 0.25 s of sim time, several times slower than the unpaced physics) at 4 Hz.
+    assert sorted(scans) == [k * 100_000_000 for k in range(1, 31)], out
+    assert slow == [k * 250_000_000 for k in range(1, 13)], out
+    assert "LATE: slow" in out, out                          # the timeout names the late sensor
+    assert "lockstep: dies has gone" in out, out             # a sensor that died was dropped ...
+    # ... and the run went on past it (t = 1 s) to the end.
+    ranges = np.stack([scans[t] for t in sorted(scans)])
+    hits = np.isfinite(ranges)
+    assert hits[0].sum() > 50                                # the rock ahead
+    # The rover drove towards the rock: its nearest return comes closer.
+    nearest = np.where(hits, ranges, np.inf).min(axis=1)
+    assert nearest[-1] < nearest[0] - 0.3, nearest
+
+    again, slow_again, out_again = run(tmp_path, namespace + "b", port)
+    assert sorted(again) == sorted(scans), out_again
+    assert slow_again == slow
+    for t in scans:
+        np.testing.assert_array_equal(again[t], scans[t], err_msg=f"scan at {t / 1e9:.1f} s")
