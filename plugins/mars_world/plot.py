@@ -39,6 +39,15 @@ def _hull(points: np.ndarray) -> np.ndarray:
     return np.array(hull + hull[:1])
 
 
+def draw_rocks(ax, world: str = "default") -> None:
+    """Fill each rock of the world's field on matplotlib axes ``ax`` (world frame, top view)."""
+    for mesh in build_meshes(load_world(world)):
+        if mesh.name == "ground":
+            continue
+        hull = _hull(mesh.vertices[:, :2])
+        ax.fill(hull[:, 0], hull[:, 1], color="#b5651d", alpha=0.55, lw=0)
+
+
 def _track(path: str | Path, key_suffix: str) -> tuple[np.ndarray, np.ndarray]:
     """Stamps (ns) and (x, y, yaw) of the Odometry messages on the key ending in key_suffix."""
     stamps, poses = [], []
@@ -68,11 +77,7 @@ def plot_run(recording: str | Path, out: str | Path, world: str = "default") -> 
     err = np.hypot(*(gt_at - od_xy).T)
 
     fig, ax = plt.subplots(figsize=(9, 7), dpi=110)
-    for mesh in build_meshes(load_world(world)):
-        if mesh.name == "ground":
-            continue
-        hull = _hull(mesh.vertices[:, :2])
-        ax.fill(hull[:, 0], hull[:, 1], color="#b5651d", alpha=0.55, lw=0)
+    draw_rocks(ax, world)
     ax.plot(gt[:, 0], gt[:, 1], color="black", lw=1.6, label="ground truth")
     ax.plot(od_xy[:, 0], od_xy[:, 1], color="tab:red", lw=1.2, ls="--", label="wheel odometry")
     ax.plot(*gt[0, :2], "go", label="start")
