@@ -1,0 +1,226 @@
+"""Stereo visual odometry: sequences rendered in process by the stereo camera's renderer at known
+poses through the default rock field (straight, arc, turn in place), blank frames that must not
+move the pose, the rig read from CameraInfo, and the plugin as a real process over real Zenoh."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from conftest import Collector, joined, run_file, start, stop_launcher, wait_for
+from sojourn.core import codec
+from sojourn.core.tf import TfBroadcaster, TfListener, to_msg
+from sojourn.core.transforms import RigidTransform
+from sojourn.plugins.depth_camera.sample import START_HEIGHT_M
+from sojourn.plugins.mars_world import DEFAULT_WORLD, build_meshes, height_at, load_world, raycasting_scene
+from sojourn.plugins.stereo_camera import StereoCamera, StereoRenderer
+from sojourn.plugins.visual_odometry import RigError, StereoOdometry, StereoRig, VoConfig
+from sojourn.plugins.visual_odometry.features import detect_corners
+from sojourn.schemas import Image, Odometry
+
+HZ = 2.0                        # the figure-eight launch's camera rate
+HEADING = math.radians(35.0)    # the figure-eight's first straight, out of the origin: clear of rocks
+
+
+@pytest.fixture(scope="module")
+def world():
+    cfg = load_world(DEFAULT_WORLD)
+    return cfg, StereoRenderer(raycasting_scene(build_meshes(cfg)), StereoCamera.Params(seed=7))
+
+
+def on_ground(cfg, x: float, y: float, yaw: float) -> RigidTransform:
+    return RigidTransform.from_xyz_yaw(x, y, float(height_at(cfg, x, y)) + START_HEIGHT_M, yaw)
+
+
+def straight(cfg, n: int, step: float = 0.1) -> list[RigidTransform]:
+    return [on_ground(cfg, i * step * math.cos(HEADING), i * step * math.sin(HEADING), HEADING) for i in range(n)]
+
+
+def arc(cfg, n: int, radius: float = 2.0, step: float = 0.1) -> list[RigidTransform]:
+    """A left turn of ``radius`` starting at the origin along HEADING, ``step`` metres per frame."""
+    cx, cy = -radius * math.sin(HEADING), radius * math.cos(HEADING)
+    poses = []
+    for i in range(n):
+        yaw = HEADING + i * step / radius
+        poses.append(on_ground(cfg, cx + radius * math.sin(yaw), cy - radius * math.cos(yaw), yaw))
+    return poses
+
+
+def turn_in_place(cfg, n: int, step_deg: float = 6.0) -> list[RigidTransform]:
+    return [on_ground(cfg, 0.0, 0.0, HEADING + math.radians(i * step_deg)) for i in range(n)]
+
+
+def rig_of(renderer) -> StereoRig:
+    infos = renderer.camera_infos(0)
+    return StereoRig.from_infos(infos["left"], infos["right"])
+
+
+def run(renderer, poses, frames: dict[int, np.ndarray] | None = None):
+    """The odometry over renders at ``poses`` (``frames`` replaces some left images); the base
+    poses it estimated, relative to its start, and the frame results."""
+    vo = StereoOdometry(rig_of(renderer), VoConfig())
+    b = renderer.base_from_optical["left"]
+    estimates, results = [], []
+    for i, pose in enumerate(poses):
+        pair = renderer.render(pose)
+        if frames and i in frames:
+            pair = {"left": frames[i], "right": frames[i]}
+        result = vo.process_frame(pair["left"], pair["right"], i / HZ)
+        results.append(result)
+        estimates.append(b @ RigidTransform.from_matrix(result.pose) @ b.inverse())
+    return estimates, results
+
+
+def relative(poses: list[RigidTransform]) -> list[RigidTransform]:
+    first = poses[0].inverse()
+    return [first @ p for p in poses]
+
+
+def heading_error(a: RigidTransform, b: RigidTransform) -> float:
+    return abs(math.remainder(a.yaw - b.yaw, 2 * math.pi))
+
+
+@pytest.mark.parametrize("path, n, max_error_m, max_yaw_deg", [
+    (straight, 12, 0.04, 1.0),          # 1.1 m forward
+    (arc, 12, 0.05, 1.5),               # 1.1 m of a 2 m radius, turning 31°
+    (turn_in_place, 12, 0.03, 1.5),     # 66° on the spot
+])
+def test_motion_is_estimated_along_known_paths(world, path, n, max_error_m, max_yaw_deg):
+    cfg, renderer = world
+    truth = relative(path(cfg, n))
+    estimates, results = run(renderer, path(cfg, n))
+    assert all(r.accepted for r in results), [r.reason for r in results]
+    assert min(r.inliers for r in results[1:]) >= VoConfig().motion.min_inliers
+    errors = [np.linalg.norm(e.translation - t.translation) for e, t in zip(estimates, truth)]
+    assert max(errors) < max_error_m, errors
+    assert math.degrees(heading_error(estimates[-1], truth[-1])) < max_yaw_deg
+    # What was driven was seen: the last pose is far from the start where it should be.
+    moved = np.linalg.norm(truth[-1].translation)
+    assert np.linalg.norm(estimates[-1].translation) == pytest.approx(moved, abs=max_error_m)
+    # The covariance is a covariance, and it does not shrink as the rover goes on.
+    cov = [r.covariance for r in results]
+    assert all(np.all(np.linalg.eigvalsh((c + c.T) / 2) >= -1e-12) for c in cov)
+    assert np.trace(cov[-1]) > np.trace(cov[1]) > 0
+
+
+def test_blank_sky_and_lens_cap_frames_do_not_move_the_pose(world):
+    cfg, renderer = world
+    poses = straight(cfg, 12)
+    h, w = renderer.params.height, renderer.params.width
+    sky = np.full((h, w), renderer.params.sky_level, np.uint8)
+    cap = np.clip(np.random.default_rng(3).normal(6.0, 1.0, (h, w)), 0, 255).astype(np.uint8)  # dark, noisy
+    estimates, results = run(renderer, poses, frames={5: sky, 8: cap})
+    truth = relative(poses)
+    assert [i for i, r in enumerate(results) if not r.accepted] == [5, 8]
+    assert results[5].reason == results[8].reason == "blank image"
+    # A blank frame carries the pose on at the last good velocity: where the rover nearly was.
+    for i in (5, 8):
+        assert np.linalg.norm(estimates[i].translation - truth[i].translation) < 0.03
+        assert np.trace(results[i].covariance) > np.trace(results[i - 1].covariance)
+    # And the tracking takes up again afterwards, as accurately as without the blanks.
+    assert np.linalg.norm(estimates[-1].translation - truth[-1].translation) < 0.04
+    assert math.degrees(heading_error(estimates[-1], truth[-1])) < 1.0
+
+
+def test_a_long_blank_stops_the_coasting(world):
+    """The last good velocity is not extrapolated for ever: after coast_frames the pose holds."""
+    cfg, renderer = world
+    vo = StereoOdometry(rig_of(renderer), VoConfig())
+    for i, pose in enumerate(straight(cfg, 3)):
+        pair = renderer.render(pose)
+        vo.process_frame(pair["left"], pair["right"], i / HZ)
+    black = np.zeros((renderer.params.height, renderer.params.width), np.uint8)
+    positions = [vo.process_frame(black, black, (3 + i) / HZ).pose[:3, 3] for i in range(15)]
+    steps = np.linalg.norm(np.diff(positions, axis=0), axis=1)
+    coast = VoConfig().motion.coast_frames
+    assert np.all(steps[:coast - 1] == pytest.approx(0.1, abs=0.02))   # 0.1 m per frame as before ...
+    assert np.all(steps[coast:] == 0)                                   # ... then it stops
+
+
+def test_corners_are_spread_over_the_grid(world):
+    cfg, renderer = world
+    image = renderer.render(on_ground(cfg, 0.0, 0.0, HEADING))["left"]
+    f = VoConfig().features
+    corners = detect_corners(image, f)
+    cells = (corners[:, 1] * f.grid_rows // image.shape[0]) * f.grid_cols + corners[:, 0] * f.grid_cols // image.shape[1]
+    _, counts = np.unique(cells.astype(int), return_counts=True)
+    assert len(corners) > 150 and counts.max() <= f.per_cell and len(counts) >= f.grid_cols * f.grid_rows // 2
+    assert np.all((corners >= f.border_px) & (corners <= np.array(image.shape[::-1]) - 1 - f.border_px))
+    assert len(detect_corners(np.full_like(image, 90), f)) == 0
+
+
+def test_the_rig_comes_from_the_camera_infos_and_bad_ones_are_named(world):
+    _, renderer = world
+    infos = renderer.camera_infos(0)
+    rig = StereoRig.from_infos(infos["left"], infos["right"])
+    assert rig.baseline_m == pytest.approx(0.064) and (rig.width, rig.height) == (424, 400)
+    bad = infos["right"].model_copy(deep=True)
+    bad.p[0, 3] = 0.0
+    with pytest.raises(RigError, match="right camera_info p\\[0, 3\\]"):
+        StereoRig.from_infos(infos["left"], bad)
+    distorted = infos["left"].model_copy(deep=True)
+    distorted.d[0] = 0.1
+    with pytest.raises(RigError, match="distortion"):
+        StereoRig.from_infos(distorted, infos["right"])
+    with pytest.raises(RigError, match="left and right images must have one size"):
+        StereoRig.from_infos(infos["left"], infos["right"].model_copy(update={"width": 100}))
+
+
+# -- the plugin as a process -------------------------------------------------------------------
+
+LAUNCH = """
+sigint_timeout_s: 3
+plugins:
+  - {name: tf, plugin: tf}
+  - name: vo
+    plugin: visual_odometry
+    params: {publish_tf: true, odom_frame: visual_odom}
+"""
+
+
+def test_plugin_turns_published_stereo_pairs_into_odometry(world, tmp_path, namespace, port):
+    cfg, renderer = world
+    poses = straight(cfg, 6)
+    pairs = [renderer.render(p) for p in poses]
+    proc = start("launch", str(run_file(tmp_path, namespace, port, LAUNCH)))
+    session = None
+    try:
+        session = joined(port, namespace, "tf", "vo")
+        odom = Collector(session, f"{namespace}/stereo/odom", Odometry)
+        p = renderer.params
+        TfBroadcaster(session, namespace, "camera").send(
+            [to_msg("base_link", p.left_frame, 0, renderer.base_from_optical["left"])], static=True)
+        pubs = {k: session.declare_publisher(f"{namespace}/{k}") for k in
+                ("left/image_raw", "right/image_raw", "left/camera_info", "right/camera_info")}
+        t0 = time.time_ns()
+        for i, pair in enumerate(pairs):
+            stamp = t0 + int(i * 1e9 / HZ)
+            infos = renderer.camera_infos(stamp)
+            for side in ("left", "right"):
+                pubs[f"{side}/camera_info"].put(codec.encode(infos[side]))
+            time.sleep(0.05)
+            for side in ("right", "left"):   # either half may come first
+                pubs[f"{side}/image_raw"].put(codec.encode(Image.from_array(pair[side], "mono8", infos[side].header)))
+            if i == 0:
+                wait_for(lambda: len(odom) >= 1, timeout=10, what="the first odometry")
+            time.sleep(0.15)
+        wait_for(lambda: len(odom) >= len(pairs), timeout=10, what="odometry of every pair")
+        last = odom.items[-1]
+        assert last.header.frame_id == "visual_odom" and last.child_frame_id == "base_link"
+        truth = poses[0].inverse() @ poses[-1]
+        got = last.pose.pose.position
+        assert np.linalg.norm([got.x - truth.translation[0], got.y - truth.translation[1]]) < 0.04
+        assert got.x == pytest.approx(0.5, abs=0.04)          # 0.5 m straight ahead of base_link
+        assert last.twist.twist.linear.x == pytest.approx(0.1 * HZ, abs=0.05)
+        assert np.all(np.diag(last.pose.covariance) > 0)
+        tf = TfListener(session, namespace)
+        on_tf = tf.lookup("visual_odom", "base_link", timeout_s=5)
+        assert np.allclose(on_tf.translation, [got.x, got.y, got.z], atol=1e-6)
+    finally:
+        if session is not None:
+            session.close()
+        out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
+    assert "Traceback" not in out, out
