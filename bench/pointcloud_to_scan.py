@@ -1,7 +1,7 @@
 """pointcloud_to_scan benchmark: ms per stage and the points left after each stage, on depth clouds
 rendered in process by the depth camera (640×360, the D435 defaults) in the default rock field, at
 poses along the figure-eight with the rover sitting on the terrain (its pitch and roll follow the
-relief under its wheels).
+relief under its wheels; ``sojourn.plugins.pointcloud_to_scan.rendered``).
 
     .venv/bin/python bench/pointcloud_to_scan.py               # 6 poses × 20 repeats, ~1 min
     .venv/bin/python bench/pointcloud_to_scan.py --quick       # 2 poses × 3 repeats
@@ -29,40 +29,14 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sojourn.core import codec  # noqa: E402
-from sojourn.core.transforms import RigidTransform, quat_from_rpy  # noqa: E402
-from sojourn.plugins.depth_camera import DepthCamera, DepthRenderer  # noqa: E402
-from sojourn.plugins.mars_world import DEFAULT_WORLD, build_meshes, height_at, load_world, raycasting_scene  # noqa: E402
-from sojourn.plugins.mars_world.world import Figure8  # noqa: E402
+from sojourn.core.transforms import RigidTransform, rpy_from_quat  # noqa: E402
 from sojourn.plugins.pointcloud_to_scan import PointCloudToScan, finite, transform  # noqa: E402
 from sojourn.plugins.pointcloud_to_scan.downsample import grid_average, random_sample  # noqa: E402
 from sojourn.plugins.pointcloud_to_scan.ground import remove_ground  # noqa: E402
 from sojourn.plugins.pointcloud_to_scan.projection import project  # noqa: E402
+from sojourn.plugins.pointcloud_to_scan.rendered import RockField, track_poses  # noqa: E402
 from sojourn.plugins.pointcloud_to_scan.roi import crop  # noqa: E402
 from sojourn.schemas import Header, PointCloud  # noqa: E402
-
-WHEEL_RADIUS, WHEELBASE, TRACK = 0.065, 0.42, 0.36   # rover.urdf
-
-
-def rover_on_terrain(world, x: float, y: float, yaw: float) -> RigidTransform:
-    """base_link at (x, y) heading ``yaw``, its pitch and roll from the ground under the wheels."""
-    c, s = math.cos(yaw), math.sin(yaw)
-
-    def h(forward: float, left: float) -> float:
-        return float(height_at(world, x + c * forward - s * left, y + s * forward + c * left))
-    pitch = math.atan2(h(-WHEELBASE / 2, 0) - h(WHEELBASE / 2, 0), WHEELBASE)  # nose down is positive
-    roll = math.atan2(h(0, TRACK / 2) - h(0, -TRACK / 2), TRACK)              # left side up is positive
-    z = (h(WHEELBASE / 2, 0) + h(-WHEELBASE / 2, 0)) / 2 + WHEEL_RADIUS
-    return RigidTransform(np.array([x, y, z]), quat_from_rpy(roll, pitch, yaw))
-
-
-def track_poses(world, count: int) -> list[tuple[str, RigidTransform]]:
-    line = Figure8(shape="figure8").centerline(step_m=0.05)
-    out = []
-    for i in np.linspace(0, len(line) - 2, count, endpoint=False).astype(int) + 20:
-        (x, y), (x1, y1) = line[i], line[i + 1]
-        out.append((f"track {i * 0.05:4.1f} m", rover_on_terrain(world, x, y, math.atan2(y1 - y, x1 - x))))
-    return out
-
 
 def timed(fn, *args):
     t = time.perf_counter()
@@ -84,16 +58,6 @@ def run_stages(points: np.ndarray, base_from_optical: RigidTransform, p, seed: i
     return ms, clouds, ranges
 
 
-def ground_share(scene, cloud: np.ndarray, world_from_base: RigidTransform) -> float:
-    """Share of ``cloud``'s points (base_link) whose nearest surface in the world is the ground
-    (mesh 0): a label that holds for grid means as well as for the subsets."""
-    import open3d as o3d
-    if len(cloud) == 0:
-        return 0.0
-    query = o3d.core.Tensor(transform(cloud, world_from_base).astype(np.float32))
-    return float((scene.compute_closest_points(query)["geometry_ids"].numpy() == 0).mean())
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--poses", type=int, default=6)
@@ -102,10 +66,8 @@ def main() -> None:
     a = ap.parse_args()
     if a.quick:
         a.poses, a.repeat = 2, 3
-    world = load_world(DEFAULT_WORLD)
-    scene = raycasting_scene(build_meshes(world))
-    cam = DepthCamera.Params()
-    renderer = DepthRenderer(scene, cam)
+    field = RockField()
+    cam, renderer = field.camera, field.renderer
     p = PointCloudToScan.Params()
     base_from_optical = renderer.base_from_optical
 
@@ -115,7 +77,7 @@ def main() -> None:
     head = f"{'pose':14} {'render':>7} {'decode':>7} " + " ".join(f"{s:>9}" for s in stages) + f" {'total':>7}"
     print(head)
     counts_rows, all_totals, all_render = [], [], []
-    for name, pose in track_poses(world, a.poses):
+    for name, pose in track_poses(field.world, a.poses):
         render_ms, per_stage, totals = [], {s: [] for s in stages}, []
         for r in range(a.repeat):
             (image, points), t = timed(renderer.render, pose)
@@ -133,7 +95,7 @@ def main() -> None:
         print(f"{name:14} {np.median(render_ms):7.1f} {med['decode']:7.1f} "
               + " ".join(f"{med[s]:9.2f}" for s in stages) + f" {np.median(totals):7.1f}")
         counts_rows.append((name, pose, {k: len(v) for k, v in clouds.items()},
-                            {k: ground_share(scene, clouds[k], pose)
+                            {k: field.ground_share(clouds[k], pose)
                              for k in ("base_link", "ground removed", "roi", "grid")},
                             int(np.isfinite(ranges).sum()), len(ranges)))
     print(f"{'all poses':14} {np.median(all_render):7.1f} {'':7} " + " ".join(f"{'':9}" for _ in stages)
@@ -142,7 +104,6 @@ def main() -> None:
     print("\npoints after each stage (last run per pose) and the share of ground hits among them")
     print(f"{'pose':14} {'pitch°':>6} {'roll°':>6} {'input':>7} {'ground−':>8} {'roi':>6} {'random':>7} {'grid':>5}"
           f"  {'ground%: in':>11} {'ground−':>7} {'roi':>5} {'grid':>5}  beams hit")
-    from sojourn.core.transforms import rpy_from_quat
     for name, pose, n, share, hit, beams in counts_rows:
         roll, pitch, _ = rpy_from_quat(pose.rotation)
         print(f"{name:14} {math.degrees(pitch):6.1f} {math.degrees(roll):6.1f} {n['input']:7d} {n['ground removed']:8d} "
