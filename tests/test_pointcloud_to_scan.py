@@ -266,3 +266,32 @@ def test_plugin_turns_a_cloud_with_static_tf_into_a_laserscan(tmp_path, namespac
         out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
     assert proc.returncode == 0, out
     assert "dropping a cloud (1 so far): no transform base_link ← 'nowhere'" in out, out
+
+
+def test_replay_launch_file_runs_a_recording_through_the_plugin(tmp_path):
+    """launch/replay_rgbd_scan.yaml on a small recording: three clouds and the camera's statics."""
+    from conftest import ROOT, sojourn
+    from sojourn.core import bus
+    from sojourn.core.recording import McapRecorder, read_messages
+    from sojourn.schemas import Clock, TFMessage
+
+    link = mount_transform((0.26, 0.0, 0.18), 10.0)
+    in_optical = transform(scene(np.random.default_rng(11))[0], (link @ OPTICAL_FROM_LINK).inverse())
+    source, out = tmp_path / "drive.mcap", tmp_path / "scans.mcap"
+    second = 1_000_000_000
+    with McapRecorder(source) as rec:
+        rec.write("rover/tf_static", TFMessage(transforms=[
+            to_msg("base_link", "depth_camera_link", second, link),
+            to_msg("depth_camera_link", "depth_camera_optical_frame", second, OPTICAL_FROM_LINK)]), second)
+        for t in range(2, 5):
+            rec.write("rover/clock", Clock(clock=t * second), t * second)
+            rec.write("rover/points", PointCloud(header=Header(stamp=t * second, frame_id="depth_camera_optical_frame"),
+                                                 points=in_optical), t * second)
+    run = sojourn("launch", str(ROOT / "launch" / "replay_rgbd_scan.yaml"), "--arg", f"in={source}",
+                  "--arg", f"out={out}", "--arg", f"port={bus.free_port()}", timeout=60)
+    assert run.returncode == 0, run.stdout
+    scans = [m for k, _, _, m in read_messages(out) if k == "rover/rgbd_scan"]
+    assert [s.header.stamp for s in scans] == [2 * second, 3 * second, 4 * second], run.stdout
+    for s in scans:
+        distance, bearing = OBSTACLES[0]
+        assert np.nanmin(s.ranges[beam(P.scan, bearing) - 3: beam(P.scan, bearing) + 4]) == pytest.approx(distance, abs=0.05)
