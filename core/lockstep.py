@@ -63,7 +63,8 @@ class SampleSchedule:
     latest due time up to it, stamped with that time (not the clock's), so stamps lie exactly on
     the schedule. Free-running, a sample that a slow sampler could not take in time is skipped
     (counted in ``missed``); in lockstep none is, because the clock waits at each due time. The
-    first sample is the first due time at or after the first Clock message seen.
+    first sample is the first due time after the first Clock message; the schedule is announced
+    on that message, so the stepper's messages are known to reach this node by then.
     On wall time (no simulator to step) it is a plain timer stamped with the wall clock."""
 
     def __init__(self, plugin: "Plugin", period_s: float, sample: Callable[[int], None], phase_s: float = 0.0):
@@ -80,18 +81,20 @@ class SampleSchedule:
         ns, session = plugin.namespace, plugin.session
         self._ack = session.declare_publisher(ack_key(ns, plugin.name))
         from sojourn.schemas import Clock
+        self._token = None
         # Keep-last 1: only the newest time matters; the clock is held at a due time in lockstep.
         plugin.subscribe(bus.resolve_key(ns, CLOCK_KEY), self._on_clock, type=Clock, queue=1)
-        # Announce after subscribing, so no time the stepper waits for can pass unseen.
-        self._token = session.liveliness().declare_token(
-            schedule_key(ns, plugin.name, self.period_ns, self.phase_ns))
 
     def _on_clock(self, msg) -> None:
         now = msg.clock
         due = grid_floor(now, self.period_ns, self.phase_ns)
         if self.last is None or due < self.last - self.period_ns:   # the first clock, or a replay restarted
-            # The first sample is the first due time at or after this clock.
-            self.last = due - self.period_ns if due == now else due
+            self.last = due
+        if self._token is None:
+            # Announced once the stepper's clock (and so its state, sent before it) reaches us: the
+            # stepper waits only for times after it hears this, which are all after ``now``.
+            self._token = self.plugin.session.liveliness().declare_token(
+                schedule_key(self.plugin.namespace, self.plugin.name, self.period_ns, self.phase_ns))
         if due <= self.last:
             return
         self.missed += (due - self.last) // self.period_ns - 1
@@ -166,11 +169,14 @@ class LockstepGate:
                 member.acked_ns = stamp
                 self._cond.notify_all()
 
-    def wait_for_members(self, names: list[str], stop: threading.Event) -> bool:
-        """Block until every named node has announced its schedule; False if stopped first."""
+    def wait_for_members(self, names: list[str], stop: threading.Event, beat: Callable[[], None]) -> bool:
+        """Block until every named node has announced its schedule, calling ``beat()`` (which
+        publishes the stepper's clock and state) every 0.1 s meanwhile: nodes announce themselves
+        on hearing the clock. False if stopped first."""
         t0 = last_log = time.monotonic()
-        with self._cond:
-            while not stop.is_set():
+        while not stop.is_set():
+            beat()
+            with self._cond:
                 missing = sorted(set(names) - set(self.members))
                 if not missing:
                     return True

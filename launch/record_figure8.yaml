@@ -53,7 +53,10 @@ plugins:
     plugin: rover_controller
   - name: odometry
     plugin: wheel_odometry
-    params: {radius_scale: 1.015}   # a 1.5 % wheel-radius calibration error
+    # A 1.5 % wheel-radius calibration error. No odom -> base_link on TF: base_link's parent there
+    # is the simulator's ground truth (world -> base_link), which the sensors render from; a frame
+    # has one parent, so both would alternate and the sensors' lookups fail. The estimate is on `odom`.
+    params: {radius_scale: 1.015, publish_tf: false}
   - name: follower
     plugin: path_follower
     required: true              # the run ends when the track is done

@@ -183,7 +183,8 @@ class Sim(Plugin):
                 request_stop()
 
     def _loop(self) -> None:
-        if self.gate is not None and not self.gate.wait_for_members(self.params.lockstep_wait_for, self._stop):
+        if self.gate is not None and not self.gate.wait_for_members(self.params.lockstep_wait_for, self._stop,
+                                                                    self._beat):
             return
         rtf = self.params.real_time_factor
         wall0, steps0 = time.monotonic(), self.steps
@@ -227,6 +228,11 @@ class Sim(Plugin):
             self.gate.wait(due, self._stop)
             self.lockstep_waits += 1
             self.lockstep_wait_s += time.monotonic() - t
+
+    def _beat(self) -> None:
+        """The state and clock of now, again: what a node waiting to join lockstep listens for."""
+        self.publish_state()
+        self.publish("clock", Clock(clock=self.sim_ns()))
 
     def publish_state(self) -> None:
         p, stamp = self.params, self.sim_ns()
