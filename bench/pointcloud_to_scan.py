@@ -8,7 +8,8 @@ relief under its wheels; ``sojourn.plugins.pointcloud_to_scan.rendered``).
 
 Baselines measured in the same run: rendering the frame (the depth camera's own cost, open3d on
 every core) and decoding the cloud's message (what the plugin pays to receive it). The stages run
-on one core (BLAS threads pinned to 1 before numpy loads). Ground-truth labels (the world mesh nearest
+on one core (BLAS threads pinned to 1 before numpy loads); `total` is their wall time, `cpu` the
+CPU time of the thread that ran them (what a busy machine's preemption does not add). Ground-truth labels (the world mesh nearest
 to each point, the ground being mesh 0) give the share of ground among the points after each stage.
 """
 
@@ -74,17 +75,19 @@ def main() -> None:
     print(f"pointcloud_to_scan, depth camera {cam.width}x{cam.height}, hfov {cam.hfov_deg}°, noise_k {cam.noise_k}; "
           f"median of {a.repeat} runs per pose, ms")
     stages = ["transform", "ground", "roi", "random", "grid", "project"]
-    head = f"{'pose':14} {'render':>7} {'decode':>7} " + " ".join(f"{s:>9}" for s in stages) + f" {'total':>7}"
+    head = f"{'pose':14} {'render':>7} {'decode':>7} " + " ".join(f"{s:>9}" for s in stages) + f" {'total':>7} {'cpu':>6}"
     print(head)
-    counts_rows, all_totals, all_render = [], [], []
+    counts_rows, all_totals, all_render, all_cpu = [], [], [], []
     for name, pose in track_poses(field.world, a.poses):
-        render_ms, per_stage, totals = [], {s: [] for s in stages}, []
+        render_ms, per_stage, totals, cpu_ms = [], {s: [] for s in stages}, [], []
         for r in range(a.repeat):
             (image, points), t = timed(renderer.render, pose)
             render_ms.append(t)
             payload = codec.encode(PointCloud(header=Header(stamp=1, frame_id=cam.frame_id), points=points))
             _, decode_ms = timed(codec.decode, payload, PointCloud)
+            cpu = time.thread_time()
             ms, clouds, ranges = run_stages(points, base_from_optical, p, r)
+            cpu_ms.append((time.thread_time() - cpu) * 1e3)
             for s in stages:
                 per_stage[s].append(ms[s])
             totals.append(sum(ms.values()))
@@ -93,13 +96,15 @@ def main() -> None:
         all_totals += totals
         all_render += render_ms
         print(f"{name:14} {np.median(render_ms):7.1f} {med['decode']:7.1f} "
-              + " ".join(f"{med[s]:9.2f}" for s in stages) + f" {np.median(totals):7.1f}")
+              + " ".join(f"{med[s]:9.2f}" for s in stages) + f" {np.median(totals):7.1f} {np.median(cpu_ms):6.1f}")
+        all_cpu += cpu_ms
         counts_rows.append((name, pose, {k: len(v) for k, v in clouds.items()},
                             {k: field.ground_share(clouds[k], pose)
                              for k in ("base_link", "ground removed", "roi", "grid")},
                             int(np.isfinite(ranges).sum()), len(ranges)))
     print(f"{'all poses':14} {np.median(all_render):7.1f} {'':7} " + " ".join(f"{'':9}" for _ in stages)
-          + f" {np.median(all_totals):7.1f}   (p95 total {np.percentile(all_totals, 95):.1f} ms)")
+          + f" {np.median(all_totals):7.1f} {np.median(all_cpu):6.1f}   (p95: total {np.percentile(all_totals, 95):.1f}, "
+          f"cpu {np.percentile(all_cpu, 95):.1f} ms)")
 
     print("\npoints after each stage (last run per pose) and the share of ground hits among them")
     print(f"{'pose':14} {'pitch°':>6} {'roll°':>6} {'input':>7} {'ground−':>8} {'roi':>6} {'random':>7} {'grid':>5}"
