@@ -49,7 +49,7 @@ def yaw_of(q: np.ndarray) -> np.ndarray:
     return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)   # arrays: == would be ambiguous
 class Trajectory:
     """Poses of one body over time, in ``frame``. ``stamps`` are strictly increasing int64 ns;
     ``positions`` is (N, 3) and ``orientations`` (N, 4) xyzw, unit norm."""
