@@ -56,8 +56,11 @@ def trajectories(out: str | Path, truth: Trajectory, estimates: list[Trajectory]
         points.append(xy)
         ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.2, ls="--", label=est.name)
     ax.plot(*gt[0], "go", label="start")
+    if grid is not None:                       # the whole map is in view, as the thesis's appendices show it
+        left, right, bottom, top = grid.extent
+        points.append(np.array([[left, bottom], [right, top]]))
     everything = np.vstack(points)
-    lo, hi = everything.min(0) - 2.0, everything.max(0) + 2.0
+    lo, hi = everything.min(0) - 1.0, everything.max(0) + 1.0
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal")
