@@ -1,0 +1,141 @@
+"""Probability grids: the submaps that scans are matched against, and the map the SLAM publishes.
+
+A grid stores the log-odds of occupancy per cell (Hess et al. 2016, §IV-A: a hit or a miss
+multiplies the odds of a cell by a fixed factor, once per scan). It grows in blocks as scans reach
+beyond it, so a user never sizes a map in advance. Cell (row, col) covers
+``[origin + col·res, origin + (col+1)·res) × [origin_y + row·res, ...)``: row 0 at the lowest y,
+as ROS's OccupancyGrid and the map_server files.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+#: Cells added on each side when a grid grows: amortises the copies of a growing map.
+_GROW_CELLS = 64
+
+
+class GridConfig(BaseModel):
+    resolution: float = Field(0.05, gt=0, description="cell size, m")
+    hit_probability: float = Field(0.62, gt=0.5, lt=1, description="P(occupied) a cell moves towards per scan "
+                                   "that ends a beam in it")
+    miss_probability: float = Field(0.45, gt=0, lt=0.5, description="P(occupied) a cell moves towards per scan "
+                                    "whose beam passes through it")
+    min_probability: float = Field(0.12, gt=0, lt=0.5, description="clamp: a cell never gets surer of being free")
+    max_probability: float = Field(0.97, gt=0.5, lt=1, description="clamp: a cell never gets surer of being occupied")
+
+
+def _logit(p: float) -> float:
+    return math.log(p / (1 - p))
+
+
+class ProbabilityGrid:
+    """Log-odds occupancy on a growing, axis-aligned grid; 0 log-odds (p = 0.5) means unknown."""
+
+    def __init__(self, config: GridConfig | None = None):
+        self.config = c = config or GridConfig()
+        self.res = c.resolution
+        self.origin = np.zeros(2)            # world position of cell (0, 0)'s lower-left corner
+        self.logodds = np.zeros((0, 0), np.float32)
+        self.known = np.zeros((0, 0), bool)
+        self._hit, self._miss = _logit(c.hit_probability), _logit(c.miss_probability)
+        self._lo, self._hi = _logit(c.min_probability), _logit(c.max_probability)
+
+    # -- geometry ------------------------------------------------------------------------------
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.logodds.shape
+
+    def cells(self, xy: np.ndarray) -> np.ndarray:
+        """(row, col) integer cell of each point (N×2, world m); may lie outside the grid."""
+        return np.floor((xy[:, ::-1] - self.origin[::-1]) / self.res).astype(np.int64)
+
+    def _cover(self, lo: np.ndarray, hi: np.ndarray) -> None:
+        """Grow so that the box [lo, hi] (world m) lies inside."""
+        if self.logodds.size == 0:
+            self.origin = np.floor(lo / self.res) * self.res - _GROW_CELLS * self.res
+            size = np.ceil((hi - self.origin) / self.res).astype(int) + _GROW_CELLS
+            self.logodds = np.zeros((size[1], size[0]), np.float32)
+            self.known = np.zeros((size[1], size[0]), bool)
+            return
+        h, w = self.shape
+        lo_cell = np.floor((lo - self.origin) / self.res).astype(int)
+        hi_cell = np.floor((hi - self.origin) / self.res).astype(int)
+        add_lo = np.where(lo_cell < 0, -lo_cell + _GROW_CELLS, 0)
+        add_hi = np.where(hi_cell >= (w, h), hi_cell - (w, h) + 1 + _GROW_CELLS, 0)
+        if not (add_lo.any() or add_hi.any()):
+            return
+        pad = ((add_lo[1], add_hi[1]), (add_lo[0], add_hi[0]))
+        self.logodds = np.pad(self.logodds, pad)
+        self.known = np.pad(self.known, pad)
+        self.origin = self.origin - add_lo * self.res
+
+    # -- updates -------------------------------------------------------------------------------
+    def insert(self, origin: np.ndarray, hits: np.ndarray, misses_to: np.ndarray | None = None) -> None:
+        """One scan from sensor position ``origin`` (2,): beams ending at ``hits`` (N×2) mark their
+        end cell occupied and the cells before it free; ``misses_to`` (M×2) are the far ends of
+        beams with no return, whose cells are all free. Each cell is updated at most once."""
+        ends = hits if misses_to is None or len(misses_to) == 0 else np.vstack([hits, misses_to])
+        if len(ends) == 0:
+            return
+        self._cover(np.minimum(ends.min(0), origin), np.maximum(ends.max(0), origin))
+        h, w = self.shape
+        free = self._traverse(origin, ends)
+        hit_cells = self.cells(hits)
+        hit_flat = np.unique(hit_cells[:, 0] * w + hit_cells[:, 1])
+        free_flat = np.setdiff1d(free, hit_flat, assume_unique=True)
+        lo = self.logodds.reshape(-1)
+        lo[free_flat] = np.maximum(lo[free_flat] + self._miss, self._lo)
+        lo[hit_flat] = np.minimum(lo[hit_flat] + self._hit, self._hi)
+        kn = self.known.reshape(-1)
+        kn[free_flat] = True
+        kn[hit_flat] = True
+
+    def _traverse(self, origin: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """Unique flat indices of the cells each beam crosses before its end, sampled at half a
+        cell (a beam may clip a corner between samples; the next scan's beams fill such gaps)."""
+        delta = ends - origin
+        length = np.hypot(delta[:, 0], delta[:, 1])
+        steps = np.maximum(np.ceil(length / (0.5 * self.res)).astype(np.int64), 1)
+        beam = np.repeat(np.arange(len(ends)), steps)
+        start = np.cumsum(steps) - steps
+        k = np.arange(beam.size) - np.repeat(start, steps)
+        t = (k / np.repeat(steps, steps))[:, None]       # in [0, 1): stops before the end point
+        cells = self.cells(origin + t * delta[beam])
+        w = self.shape[1]
+        return np.unique(cells[:, 0] * w + cells[:, 1])
+
+    # -- reading -------------------------------------------------------------------------------
+    def probability(self) -> np.ndarray:
+        """P(occupied) per cell, 0.5 where never observed."""
+        return 1.0 / (1.0 + np.exp(-self.logodds))
+
+    def to_occupancy(self) -> np.ndarray:
+        """int8 percent as ROS's OccupancyGrid: 0–100, -1 where never observed."""
+        out = np.rint(self.probability() * 100).astype(np.int8)
+        out[~self.known] = -1
+        return out
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """World box (lower-left, upper-right) of the observed cells; the origin twice if none."""
+        rows, cols = np.nonzero(self.known)
+        if rows.size == 0:
+            return self.origin.copy(), self.origin.copy()
+        lo = self.origin + np.array([cols.min(), rows.min()]) * self.res
+        hi = self.origin + np.array([cols.max() + 1, rows.max() + 1]) * self.res
+        return lo, hi
+
+    def cropped(self) -> "ProbabilityGrid":
+        """A copy cut to the observed cells (the growth margins dropped), for output."""
+        out = ProbabilityGrid(self.config)
+        rows, cols = np.nonzero(self.known)
+        if rows.size == 0:
+            return out
+        r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+        out.logodds = self.logodds[r0:r1, c0:c1].copy()
+        out.known = self.known[r0:r1, c0:c1].copy()
+        out.origin = self.origin + np.array([c0, r0]) * self.res
+        return out

@@ -1,0 +1,271 @@
+"""Scan matching against a probability grid: where does a scan fit best?
+
+Three matchers, after Hess et al. (2016) and Olson (2009):
+
+- ``correlative_search``: exhaustive search of a small window around the prior (local SLAM's
+  first step, which recovers from a prior that is off by more than the refinement's basin);
+- ``refine``: Gauss–Newton on a smoothed, bilinearly interpolated grid with a pull towards the
+  prior (the non-linear refinement of Hess et al. §IV-B); it also gives the covariance;
+- ``BranchAndBound``: a search of a large window (loop closure, Hess et al. §V) that is exact
+  for the score below, on max-pooled grids that bound the score of a whole block of poses.
+
+The score of a pose is the mean, over the scan's points, of the occupancy probability of the cell
+each point falls in, where unobserved cells count as ``GridConfig.min_probability``: about 0.1
+when nothing agrees, up to 0.97 when every point lies on a cell that is surely occupied. Good
+matches on a well-built submap score 0.55–0.8. It does not depend on the number of points, so the
+same threshold serves a 1000-beam LiDAR, a sparse RGB-D scan and a 180-beam indoor log.
+Poses are (x, y, θ) numpy arrays in the grid's frame; points are N×2 in the scan's own frame.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+from pydantic import BaseModel, Field
+
+from sojourn.plugins.slam.grid import ProbabilityGrid
+
+
+def rotation(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def transform(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
+    return points @ rotation(pose[2]).T + pose[:2]
+
+
+class MatchField:
+    """A finished view of a grid for matching: probabilities with unknown counted as free, a
+    blurred copy for the Gauss–Newton refinement, and both padded so lookups never fall out."""
+
+    def __init__(self, grid: ProbabilityGrid, blur_sigma_cells: float, pad: int = 2):
+        p = grid.probability().astype(np.float32)
+        floor = np.float32(grid.config.min_probability)
+        p[~grid.known] = floor
+        self.floor, self.res, self.pad = float(floor), grid.res, pad
+        self.origin = grid.origin - pad * grid.res
+        self.p = np.pad(p, pad, constant_values=floor)
+        self.smooth = cv2.GaussianBlur(self.p, (0, 0), blur_sigma_cells) if blur_sigma_cells > 0 else self.p
+
+    def cells(self, xy: np.ndarray) -> np.ndarray:
+        return np.floor((xy[:, ::-1] - self.origin[::-1]) / self.res).astype(np.int64)
+
+    def score(self, xy: np.ndarray) -> float:
+        """Mean probability at the points (world): the score documented above."""
+        if len(xy) == 0:
+            return self.floor
+        rc = self.cells(xy)
+        h, w = self.p.shape
+        inside = (rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)
+        values = np.full(len(xy), self.floor, np.float32)
+        values[inside] = self.p[rc[inside, 0], rc[inside, 1]]
+        return float(values.mean())
+
+    def interpolate(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Bilinear value of the smoothed field at the points, and its gradient (N×2, per m)."""
+        h, w = self.smooth.shape
+        u = (xy[:, 0] - self.origin[0]) / self.res - 0.5      # cell centres sit at +0.5
+        v = (xy[:, 1] - self.origin[1]) / self.res - 0.5
+        c0 = np.clip(np.floor(u).astype(np.int64), 0, w - 2)
+        r0 = np.clip(np.floor(v).astype(np.int64), 0, h - 2)
+        fu, fv = np.clip(u - c0, 0, 1), np.clip(v - r0, 0, 1)
+        f = self.smooth
+        f00, f01, f10, f11 = f[r0, c0], f[r0, c0 + 1], f[r0 + 1, c0], f[r0 + 1, c0 + 1]
+        value = (1 - fu) * (1 - fv) * f00 + fu * (1 - fv) * f01 + (1 - fu) * fv * f10 + fu * fv * f11
+        du = (1 - fv) * (f01 - f00) + fv * (f11 - f10)
+        dv = (1 - fu) * (f10 - f00) + fu * (f11 - f01)
+        return value, np.column_stack([du, dv]) / self.res
+
+
+# -- local: correlative search and refinement ---------------------------------------------------
+
+class LocalMatchConfig(BaseModel):
+    linear_window: float = Field(0.15, ge=0, description="correlative search: ± m around the prior in x and y "
+                                 "(0 skips the search: refinement only)")
+    angular_window: float = Field(math.radians(8), ge=0, description="correlative search: ± rad around the prior")
+    angular_step: float = Field(math.radians(0.5), gt=0, description="correlative search: rad between angles")
+    prior_distance_weight: float = Field(0.5, ge=0, description="correlative search: score lost per m away from "
+                                         "the prior, so a flat field keeps the prior")
+    blur_sigma: float = Field(1.0, ge=0, description="Gaussian blur of the grid for refinement, in cells: widens "
+                              "the basin of the Gauss–Newton refinement")
+    translation_weight: float = Field(2.0, ge=0, description="refinement: pull towards the prior per m "
+                                      "(relative to the scan's mean residual)")
+    rotation_weight: float = Field(2.0, ge=0, description="refinement: pull towards the prior per rad")
+    iterations: int = Field(10, ge=1, description="Gauss–Newton iterations at most")
+    min_sigma_xy: float = Field(0.02, gt=0, description="floor of the match's σ in x and y, m")
+    min_sigma_theta: float = Field(math.radians(0.5), gt=0, description="floor of the match's σ in θ, rad")
+
+
+def correlative_search(field: MatchField, points: np.ndarray, prior: np.ndarray, config: LocalMatchConfig,
+                       scale: float = 1.0) -> tuple[np.ndarray, float]:
+    """Best (pose, score) over a grid of poses around ``prior`` (window × ``scale``), the step one
+    cell in translation; ties and flat fields favour the prior."""
+    c = config
+    steps = int(round(c.linear_window * scale / field.res))
+    offsets = np.arange(-steps, steps + 1) * field.res
+    n_ang = int(round(c.angular_window * scale / c.angular_step))
+    angles = prior[2] + np.arange(-n_ang, n_ang + 1) * c.angular_step
+    dx, dy = np.meshgrid(offsets, offsets, indexing="ij")
+    dx, dy = dx.ravel(), dy.ravel()
+    penalty = c.prior_distance_weight * (np.hypot(dx, dy) + 0.1 * np.abs(angles[:, None] - prior[2]))
+    h, w = field.smooth.shape
+    best, best_score = prior.copy(), -np.inf
+    step_cells = np.column_stack([np.rint(dy / field.res), np.rint(dx / field.res)]).astype(np.int64)
+    for a, theta in enumerate(angles):
+        base = field.cells(transform(np.array([prior[0], prior[1], theta]), points))
+        rc = base[None, :, :] + step_cells[:, None, :]
+        r = np.clip(rc[..., 0], 0, h - 1)
+        cc = np.clip(rc[..., 1], 0, w - 1)
+        scores = field.smooth[r, cc].mean(axis=1) - penalty[a]
+        i = int(np.argmax(scores))
+        if scores[i] > best_score:
+            best_score = float(scores[i])
+            best = np.array([prior[0] + dx[i], prior[1] + dy[i], theta])
+    return best, best_score
+
+
+def refine(field: MatchField, points: np.ndarray, start: np.ndarray, prior: np.ndarray,
+           config: LocalMatchConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss–Newton (Levenberg-damped) minimum of Σ(1 − M(T·p))²/N + w_t²‖t − t₀‖² + w_r²(θ − θ₀)²,
+    from ``start``; returns the pose and its 3×3 covariance (from the scan term's information,
+    floored by the config's σ)."""
+    c = config
+    pose = start.astype(float).copy()
+    n = max(len(points), 1)
+    lam = 1e-3
+    jac_scan = np.zeros((0, 3))
+    residual_scan = np.zeros(0)
+
+    def cost_terms(pose: np.ndarray):
+        world = transform(pose, points)
+        value, grad = field.interpolate(world)
+        r = (1.0 - value) / math.sqrt(n)
+        # d(world)/dθ = R'(θ)·p = [-y_w', x_w'] with the points rotated but not translated
+        rot = world - pose[:2]
+        dtheta = -grad[:, 0] * rot[:, 1] + grad[:, 1] * rot[:, 0]
+        jac = -np.column_stack([grad[:, 0], grad[:, 1], dtheta]) / math.sqrt(n)
+        rp = np.array([c.translation_weight * (pose[0] - prior[0]), c.translation_weight * (pose[1] - prior[1]),
+                       c.rotation_weight * _wrap(pose[2] - prior[2])])
+        jp = np.diag([c.translation_weight, c.translation_weight, c.rotation_weight])
+        return r, jac, rp, jp
+
+    r, jac, rp, jp = cost_terms(pose)
+    cost = float(r @ r + rp @ rp)
+    for _ in range(c.iterations):
+        h = jac.T @ jac + jp.T @ jp
+        g = jac.T @ r + jp.T @ rp
+        try:
+            step = -np.linalg.solve(h + lam * np.diag(np.diag(h) + 1e-9), g)
+        except np.linalg.LinAlgError:
+            break
+        candidate = pose + step
+        r2, jac2, rp2, jp2 = cost_terms(candidate)
+        cost2 = float(r2 @ r2 + rp2 @ rp2)
+        if cost2 < cost:
+            pose, r, jac, rp, jp, cost = candidate, r2, jac2, rp2, jp2, cost2
+            lam = max(lam / 10, 1e-7)
+            if np.abs(step).max() < 1e-5:
+                break
+        else:
+            lam *= 10
+    jac_scan, residual_scan = jac * math.sqrt(n), r * math.sqrt(n)
+    return pose, _covariance(jac_scan, residual_scan, c)
+
+
+#: σ of a match that pins nothing (x, y in m, θ in rad).
+_MAX_SIGMA = np.array([1.0, 1.0, 0.3])
+
+
+def _covariance(jac: np.ndarray, residual: np.ndarray, c: LocalMatchConfig) -> np.ndarray:
+    """σ² · (JᵀJ)⁻¹ of the scan term: large along directions the scan cannot pin (a corridor)."""
+    n = len(residual)
+    floor = np.diag([c.min_sigma_xy ** 2, c.min_sigma_xy ** 2, c.min_sigma_theta ** 2])
+    if n <= 3:
+        return np.diag(_MAX_SIGMA ** 2)
+    sigma2 = max(float(residual @ residual) / (n - 3), 1e-6)
+    info = jac.T @ jac
+    try:
+        cov = sigma2 * np.linalg.inv(info + 1e-9 * np.eye(3))
+    except np.linalg.LinAlgError:
+        return np.diag(_MAX_SIGMA ** 2)
+    cov = 0.5 * (cov + cov.T) + floor
+    # A scan that pins nothing is trusted no less than this (scaling keeps the matrix PSD).
+    sigma = np.sqrt(np.diag(cov))
+    s = np.minimum(sigma, _MAX_SIGMA) / sigma
+    return cov * np.outer(s, s)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+# -- global: branch and bound --------------------------------------------------------------------
+
+class BranchAndBound:
+    """Exact best pose within a window, by the score of this module, or None below ``min_score``.
+
+    Level h of the precomputation holds, per cell, the maximum probability over the 2^h × 2^h
+    block of cells starting there; the mean of those maxima over a scan's points bounds the score
+    of every translation in the block, so whole blocks are discarded at once (Hess et al. §V-B).
+    """
+
+    def __init__(self, field: MatchField, depth: int):
+        self.field, self.depth = field, depth
+        self.levels = [field.p]
+        for h in range(1, depth):
+            prev, k = self.levels[-1], 1 << (h - 1)
+            pad = np.pad(prev, ((0, k), (0, k)), constant_values=field.floor)
+            m = np.maximum(pad[:-k or None, :], pad[k:, :])
+            self.levels.append(np.maximum(m[:, :-k or None], m[:, k:]))
+
+    def search(self, points: np.ndarray, center: np.ndarray, linear_window: float, angular_window: float,
+               min_score: float) -> tuple[np.ndarray, float] | None:
+        f = self.field
+        if len(points) == 0:
+            return None
+        reach = float(np.hypot(points[:, 0], points[:, 1]).max())
+        # Angular step: the farthest point moves by about one cell (Hess et al. eq. 7).
+        step = math.acos(max(-1.0, 1 - (f.res ** 2) / (2 * max(reach, f.res) ** 2)))
+        n_ang = int(math.ceil(angular_window / step))
+        angles = center[2] + np.arange(-n_ang, n_ang + 1) * step
+        w_cells = int(math.ceil(linear_window / f.res))
+        base = [f.cells(transform(np.array([center[0], center[1], a]), points)) for a in angles]
+        h, w = f.p.shape
+        top = self.depth - 1
+        size = 1 << top
+        offs = np.arange(-w_cells, w_cells + 1, size)
+        cand = [(a, dr, dc) for a in range(len(angles)) for dr in offs for dc in offs]
+        self.best, self.best_score = None, min_score
+        scores = np.array([self._bound(top, base[a], dr, dc, h, w) for a, dr, dc in cand])
+        self._descend(top, cand, scores, base, w_cells, h, w)
+        if self.best is None:
+            return None
+        a, dr, dc = self.best
+        pose = np.array([center[0] + dc * f.res, center[1] + dr * f.res, angles[a]])
+        return pose, self.best_score
+
+    def _bound(self, level: int, cells: np.ndarray, dr: int, dc: int, h: int, w: int) -> float:
+        grid = self.levels[level]
+        r = cells[:, 0] + dr
+        c = cells[:, 1] + dc
+        ok = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+        values = np.full(len(cells), self.field.floor, np.float32)
+        values[ok] = grid[r[ok], c[ok]]
+        return float(values.mean())
+
+    def _descend(self, level: int, cand: list, scores: np.ndarray, base: list, w_cells: int, h: int, w: int) -> None:
+        for i in np.argsort(-scores, kind="stable"):
+            if scores[i] <= self.best_score:
+                return                      # sorted: nothing after this can win either
+            a, dr, dc = cand[i]
+            if level == 0:
+                self.best, self.best_score = cand[i], float(scores[i])
+                continue
+            half = 1 << (level - 1)
+            children = [(a, dr + er, dc + ec) for er in (0, half) for ec in (0, half)
+                        if dr + er <= w_cells and dc + ec <= w_cells]
+            child_scores = np.array([self._bound(level - 1, base[a], r, c, h, w) for _, r, c in children])
+            self._descend(level - 1, children, child_scores, base, w_cells, h, w)

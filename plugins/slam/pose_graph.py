@@ -1,0 +1,125 @@
+"""Global SLAM's pose graph (gtsam): one Pose2 node per scan, factors between consecutive scans
+from the scan matcher and the odometry, and loop-closure factors under a robust loss.
+
+Solved incrementally with iSAM2 (Kaess et al. 2012), so a new scan costs little and a loop
+closure re-solves only the part of the graph it touches. A loop closure goes through a Cauchy
+loss: a wrong match, which disagrees with everything else, pulls with a bounded force instead of
+wrecking the map; a closure that is still far off after solving is also removed (see ``Slam2D``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import gtsam
+import numpy as np
+from pydantic import BaseModel, Field
+
+
+class PoseGraphConfig(BaseModel):
+    odometry_translation_sigma: float = Field(0.10, gt=0, description="σ of the odometry's distance, as a "
+                                              "fraction of the distance between scans")
+    odometry_rotation_sigma: float = Field(0.10, gt=0, description="σ of the odometry's heading change, as a "
+                                           "fraction of the turn between scans")
+    odometry_drift_sigma: float = Field(0.02, gt=0, description="σ of heading per m driven, rad/m")
+    odometry_min_sigma: float = Field(0.01, gt=0, description="σ floor of an odometry step in x, y (m) and θ (rad)")
+    loop_loss_scale: float = Field(1.0, gt=0, description="Cauchy loss scale of loop closures, in σ: residuals "
+                                   "beyond it pull less and less")
+    relinearize_threshold: float = Field(0.01, gt=0, description="iSAM2: relinearise a variable that moved this much")
+
+
+def pose2(p: np.ndarray) -> gtsam.Pose2:
+    return gtsam.Pose2(float(p[0]), float(p[1]), float(p[2]))
+
+
+def array(p: gtsam.Pose2) -> np.ndarray:
+    return np.array([p.x(), p.y(), p.theta()])
+
+
+def between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The pose of b in a's frame."""
+    return array(pose2(a).between(pose2(b)))
+
+
+def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return array(pose2(a).compose(pose2(b)))
+
+
+class PoseGraph:
+    def __init__(self, config: PoseGraphConfig):
+        self.config = config
+        params = gtsam.ISAM2Params()
+        params.setRelinearizeThreshold(config.relinearize_threshold)
+        params.relinearizeSkip = 1
+        self.isam = gtsam.ISAM2(params)
+        self.estimate = gtsam.Values()
+        self.size = 0
+        self.loops: list[tuple[int, int, int]] = []   # (from node, to node, factor index)
+        self._pending = gtsam.NonlinearFactorGraph()
+        self._pending_values = gtsam.Values()
+
+    def odometry_covariance(self, delta: np.ndarray) -> np.ndarray:
+        c = self.config
+        d, turn = math.hypot(delta[0], delta[1]), abs(delta[2])
+        s_xy = max(c.odometry_translation_sigma * d, c.odometry_min_sigma)
+        s_th = max(c.odometry_rotation_sigma * turn + c.odometry_drift_sigma * d, c.odometry_min_sigma)
+        return np.diag([s_xy ** 2, s_xy ** 2, s_th ** 2])
+
+    def add_node(self, initial: np.ndarray) -> int:
+        """A new node at ``initial`` (x, y, θ); the first one is anchored there."""
+        i = self.size
+        self.size += 1
+        self._pending_values.insert(i, pose2(initial))
+        if i == 0:
+            noise = gtsam.noiseModel.Diagonal.Sigmas(np.array([1e-4, 1e-4, 1e-5]))
+            self._pending.add(gtsam.PriorFactorPose2(0, pose2(initial), noise))
+        return i
+
+    def add_between(self, a: int, b: int, relative: np.ndarray, covariance: np.ndarray) -> None:
+        noise = gtsam.noiseModel.Gaussian.Covariance(covariance)
+        self._pending.add(gtsam.BetweenFactorPose2(a, b, pose2(relative), noise))
+
+    def add_loop(self, a: int, b: int, relative: np.ndarray, covariance: np.ndarray) -> None:
+        robust = gtsam.noiseModel.Robust.Create(
+            gtsam.noiseModel.mEstimator.Cauchy.Create(self.config.loop_loss_scale),
+            gtsam.noiseModel.Gaussian.Covariance(covariance))
+        self._pending.add(gtsam.BetweenFactorPose2(a, b, pose2(relative), robust))
+        self.loops.append((a, b, -1))
+
+    def remove_loop(self, k: int) -> None:
+        a, b, index = self.loops.pop(k)
+        self.isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), [index])
+        self.estimate = self.isam.calculateEstimate()
+
+    def loop_error(self, k: int) -> float:
+        """Whitened error (in σ, before the robust loss) of loop closure ``k`` at the estimate."""
+        return _whitened_norm(self.isam.getFactorsUnsafe().at(self.loops[k][2]), self.estimate)
+
+    def update(self, extra_iterations: int = 0) -> None:
+        """Solve with what was added since the last call (and iterate more after a loop closure)."""
+        result = self.isam.update(self._pending, self._pending_values)
+        new_indices = list(result.getNewFactorsIndices())
+        # The loops added since the last update are the last ones among the new factors.
+        pending_loops = [k for k, (_, _, idx) in enumerate(self.loops) if idx < 0]
+        for k, idx in zip(pending_loops, new_indices[len(new_indices) - len(pending_loops):]):
+            a, b, _ = self.loops[k]
+            self.loops[k] = (a, b, idx)
+        for _ in range(extra_iterations):
+            self.isam.update()
+        self._pending = gtsam.NonlinearFactorGraph()
+        self._pending_values = gtsam.Values()
+        self.estimate = self.isam.calculateEstimate()
+
+    def pose(self, i: int) -> np.ndarray:
+        return array(self.estimate.atPose2(i))
+
+    def poses(self) -> np.ndarray:
+        return np.array([self.pose(i) for i in range(self.size)]).reshape(-1, 3)
+
+
+def _whitened_norm(factor, values: gtsam.Values) -> float:
+    """‖whitened residual‖ of a (possibly robust) Gaussian between-factor."""
+    noise = factor.noiseModel()
+    error = factor.unwhitenedError(values)
+    gaussian = noise.noise() if hasattr(noise, "noise") else noise
+    return float(np.linalg.norm(gaussian.whiten(error)))

@@ -1,0 +1,262 @@
+"""2D SLAM after Hess et al., "Real-Time Loop Closure in 2D LIDAR SLAM" (ICRA 2016).
+
+``Slam2D.add_scan`` is the whole algorithm, top to bottom:
+
+    motion filter → local SLAM (correlative search, Gauss–Newton refinement against the older
+    active submap) → pose-graph node with matcher and odometry factors → submap insertion →
+    loop closure (branch and bound against finished submaps nearby, refinement, robust factor,
+    re-solve, removal of closures that still disagree)
+
+Frames: ``local`` is local SLAM's frame, in which the submaps are built; ``map`` is the
+optimised one (global SLAM). Both start at the first scan's odometry pose, so map, odom and the
+rover's start coincide, as in the thesis. Poses are (x, y, θ) numpy arrays.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+from sojourn.plugins.slam.grid import GridConfig, ProbabilityGrid
+from sojourn.plugins.slam.matching import LocalMatchConfig, correlative_search, refine, transform
+from sojourn.plugins.slam.pose_graph import PoseGraph, PoseGraphConfig, between, compose
+from sojourn.plugins.slam.scan import Scan, ScanConfig, spread_subsample, voxel_filter
+from sojourn.plugins.slam.submaps import SubmapConfig, Submaps
+
+
+class MotionFilterConfig(BaseModel):
+    """A scan is added when the rover has moved enough since the last one (as slam_toolbox's
+    minimum_travel_distance/heading and Cartographer's motion filter)."""
+    distance: float = Field(0.2, ge=0, description="m travelled")
+    angle: float = Field(math.radians(10), ge=0, description="rad turned")
+    time: float = Field(10.0, gt=0, description="s elapsed, even standing still")
+
+
+class LoopClosureConfig(BaseModel):
+    threshold: float = Field(0.55, ge=0, le=1, description="minimum match score (mean occupancy probability under "
+                             "the scan's points, see matching.py; 0.1 none agree … 0.97 all on sure walls) of a "
+                             "closure (the thesis's LoopClosureThreshold, in this score's unit)")
+    search_radius: float = Field(3.0, gt=0, description="finished submaps that hold a scan within this distance "
+                                 "of the new scan's estimated pose are searched (the thesis's LoopClosureSearchRadius), m")
+    linear_window: float = Field(1.5, gt=0, description="± m around the estimate the search covers: the drift "
+                                 "a closure can correct")
+    angular_window: float = Field(math.radians(20), gt=0, description="± rad the search covers")
+    every: int = Field(2, ge=1, description="search on every n-th added scan (Cartographer's sampling ratio)")
+    min_node_gap: int = Field(0, ge=0, description="only submaps whose newest scan is this many scans older; "
+                              "0 means one submap's worth (scans_per_submap), so closures are revisits")
+    depth: int = Field(6, ge=1, le=10, description="branch-and-bound levels: the coarsest block is 2^(depth-1) cells")
+    min_points: int = Field(30, ge=3, description="scans with fewer points are not used to close loops")
+    max_error: float = Field(5.0, gt=0, description="a closure still this many σ off after solving is removed "
+                             "(the consistency check behind the robust loss)")
+
+
+class SlamConfig(BaseModel):
+    scan: ScanConfig = Field(default_factory=ScanConfig)
+    motion_filter: MotionFilterConfig = Field(default_factory=MotionFilterConfig)
+    submaps: SubmapConfig = Field(default_factory=SubmapConfig)
+    local: LocalMatchConfig = Field(default_factory=LocalMatchConfig)
+    min_local_score: float = Field(0.25, ge=0, le=1, description="a local match scoring below this is not "
+                                   "trusted: the odometry carries the pose")
+    min_local_points: int = Field(10, ge=3, description="scans with fewer points are placed by odometry alone")
+    loop_closure: LoopClosureConfig = Field(default_factory=LoopClosureConfig)
+    pose_graph: PoseGraphConfig = Field(default_factory=PoseGraphConfig)
+    map: GridConfig = Field(default_factory=GridConfig, description="the published map's resolution and hit/miss model")
+
+
+@dataclass
+class Node:
+    stamp: int
+    local: np.ndarray           # pose in the local SLAM frame
+    odom: np.ndarray | None     # odometry pose at the scan (None in an odometry gap)
+    scan: Scan                  # hits/misses in base frame, at map resolution
+    loop_points: np.ndarray     # sparse points for loop closure search
+
+
+@dataclass
+class AddResult:
+    added: bool
+    pose: np.ndarray            # in map
+    score: float = math.nan     # the local match's score (nan: placed by odometry)
+    loop_closures: int = 0
+
+
+@dataclass
+class Stats:
+    scans_in: int = 0
+    scans_added: int = 0
+    matched: int = 0
+    loop_searches: int = 0
+    loop_closures: int = 0
+    loops_rejected: int = 0
+    odometry_gaps: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+class Slam2D:
+    def __init__(self, config: SlamConfig | None = None):
+        self.config = c = config or SlamConfig()
+        self.submaps = Submaps(c.submaps)
+        self.graph = PoseGraph(c.pose_graph)
+        self.nodes: list[Node] = []
+        self.stats = Stats()
+        self._last_odom: np.ndarray | None = None    # odometry at the last scan seen
+
+    # -- the algorithm -------------------------------------------------------------------------
+    def add_scan(self, stamp: int, scan: Scan, odom: np.ndarray | None) -> AddResult:
+        """Take one scan (base frame) with the odometry pose at its stamp (None if there is none)."""
+        c = self.config
+        self.stats.scans_in += 1
+        if odom is not None and self._last_odom is not None and self.nodes and \
+                np.hypot(*(odom[:2] - self._last_odom[:2])) > 10.0:
+            odom = None                                 # a jump of the odometry is no prior either
+        self._last_odom = odom if odom is not None else self._last_odom
+        delta = self._odometry_delta(odom)
+        if self.nodes and not self._moved(stamp, delta):
+            return AddResult(False, self.pose_at(odom))
+
+        hits = voxel_filter(scan.hits, c.scan.voxel_size)
+        prior = compose(self.nodes[-1].local, delta) if self.nodes else (odom if odom is not None else np.zeros(3))
+        local, cov, score = self._match_locally(hits, prior, gap=delta is None and bool(self.nodes))
+
+        node = self._add_node(stamp, scan, hits, local, cov, odom, delta)
+        self.submaps.insert(node, local, scan.hits, scan.misses, scan.origin)
+        closures = self._close_loops(node)
+        self.stats.scans_added += 1
+        return AddResult(True, self.graph.pose(node), score, closures)
+
+    def _odometry_delta(self, odom: np.ndarray | None) -> np.ndarray | None:
+        if not self.nodes:
+            return np.zeros(3)
+        last = self.nodes[-1].odom
+        if odom is None or last is None:
+            return None
+        return between(last, odom)
+
+    def _moved(self, stamp: int, delta: np.ndarray | None) -> bool:
+        m = self.config.motion_filter
+        if delta is None:
+            return True          # in an odometry gap, every scan: matching alone places the rover
+        return (math.hypot(delta[0], delta[1]) >= m.distance or abs(delta[2]) >= m.angle
+                or (stamp - self.nodes[-1].stamp) * 1e-9 >= m.time)
+
+    def _match_locally(self, hits: np.ndarray, prior: np.ndarray, gap: bool) -> tuple[np.ndarray, np.ndarray | None, float]:
+        """The scan's pose in the local frame, the covariance of the match (None: not matched)."""
+        c = self.config
+        submap = self.submaps.matching_submap()
+        if submap is None or len(hits) < c.min_local_points:
+            return prior, None, math.nan
+        field = submap.field(c.local.blur_sigma)
+        start, _ = (correlative_search(field, hits, prior, c.local, scale=3.0 if gap else 1.0)
+                    if c.local.linear_window > 0 else (prior, 0.0))
+        pose, cov = refine(field, hits, start, start if gap else prior, c.local)
+        score = field.score(transform(pose, hits))
+        if score < c.min_local_score:
+            return prior, None, score
+        self.stats.matched += 1
+        return pose, cov, score
+
+    def _add_node(self, stamp: int, scan: Scan, hits: np.ndarray, local: np.ndarray, cov: np.ndarray | None,
+                  odom: np.ndarray | None, delta: np.ndarray | None) -> int:
+        c = self.config
+        sparse = spread_subsample(voxel_filter(scan.hits, c.scan.loop_voxel_size), c.scan.loop_max_points)
+        if not self.nodes:
+            i = self.graph.add_node(local)
+        else:
+            prev = len(self.nodes) - 1
+            step = between(self.nodes[prev].local, local)
+            i = self.graph.add_node(compose(self.graph.pose(prev), step))
+            # A match already weighed the odometry (its prior), so the odometry factor stands in
+            # only for scans that could not be matched: adding both would count it twice.
+            if cov is not None:
+                self.graph.add_between(prev, i, step, _in_frame(cov, local[2]))
+            elif delta is not None:
+                self.graph.add_between(prev, i, delta, self.graph.odometry_covariance(delta))
+            else:                                      # neither matched nor measured: keep the chain
+                self.graph.add_between(prev, i, step, np.diag([1.0, 1.0, 0.5]) ** 2)
+                self.stats.odometry_gaps += 1
+        self.graph.update()
+        self.nodes.append(Node(stamp, local, odom, scan, sparse))
+        return i
+
+    def _close_loops(self, node: int) -> int:
+        lc = self.config.loop_closure
+        nd = self.nodes[node]
+        if node % lc.every or len(nd.loop_points) < lc.min_points:
+            return 0
+        gap = lc.min_node_gap or self.config.submaps.scans_per_submap
+        here = self.graph.pose(node)
+        poses = self.graph.poses()
+        found = 0
+        for submap in self.submaps.all:
+            if not submap.finished or node - submap.nodes[-1] < gap:
+                continue
+            near = np.hypot(*(poses[submap.nodes, :2] - here[:2]).T).min()
+            if near > lc.search_radius:
+                continue
+            found += self._close_loop(node, submap, here, poses[submap.origin_node])
+        if found:
+            self._solve_loops()
+        return found
+
+    def _close_loop(self, node: int, submap, here: np.ndarray, origin_global: np.ndarray) -> int:
+        c, lc = self.config, self.config.loop_closure
+        # The submap's grid is in the local frame: the scan's estimated pose in that frame.
+        to_local = compose(submap.origin_local, between(origin_global, here))
+        self.stats.loop_searches += 1
+        bnb = submap.branch_and_bound(c.local.blur_sigma, lc.depth)
+        found = bnb.search(self.nodes[node].loop_points, to_local, lc.linear_window, lc.angular_window, lc.threshold)
+        if found is None:
+            return 0
+        coarse, score = found
+        hits = voxel_filter(self.nodes[node].scan.hits, c.scan.voxel_size)
+        pose, cov = refine(submap.field(c.local.blur_sigma), hits, coarse, coarse, c.local)
+        relative = between(submap.origin_local, pose)           # node in the submap's first node
+        self.graph.add_loop(submap.origin_node, node, relative, _in_frame(cov, pose[2]))
+        self.stats.loop_closures += 1
+        self.stats.extra.setdefault("loop_scores", []).append(round(score, 3))
+        return 1
+
+    def _solve_loops(self) -> None:
+        self.graph.update(extra_iterations=3)
+        lc = self.config.loop_closure
+        for k in reversed(range(len(self.graph.loops))):
+            if self.graph.loop_error(k) > lc.max_error:
+                self.graph.remove_loop(k)
+                self.stats.loops_rejected += 1
+
+    # -- outputs -------------------------------------------------------------------------------
+    def pose_at(self, odom: np.ndarray | None) -> np.ndarray:
+        """The rover's pose in map now: the last node's optimised pose moved on by the odometry."""
+        if not self.nodes:
+            return odom if odom is not None else np.zeros(3)
+        last = self.nodes[-1]
+        if odom is None or last.odom is None:
+            return self.graph.pose(len(self.nodes) - 1)
+        return compose(self.graph.pose(len(self.nodes) - 1), between(last.odom, odom))
+
+    def map_to_odom(self, odom: np.ndarray) -> np.ndarray:
+        """REP-105's map → odom: the correction the SLAM applies to the odometry."""
+        return compose(self.pose_at(odom), between(odom, np.zeros(3)))
+
+    def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
+        """Stamps (ns) and optimised poses of the scans added."""
+        return np.array([n.stamp for n in self.nodes], dtype=np.int64), self.graph.poses()
+
+    def build_map(self) -> ProbabilityGrid:
+        """The map from every scan at its optimised pose (exact; its cost grows with the run)."""
+        grid = ProbabilityGrid(self.config.map)
+        for pose, nd in zip(self.graph.poses(), self.nodes):
+            s = nd.scan
+            grid.insert(transform(pose, s.origin[None])[0], transform(pose, s.hits), transform(pose, s.misses))
+        return grid.cropped()
+
+
+def _in_frame(cov: np.ndarray, theta: float) -> np.ndarray:
+    """A covariance of (x, y, θ) in the parent frame's axes, expressed in the child's axes (the
+    tangent space of gtsam's between-factors)."""
+    c, s = math.cos(theta), math.sin(theta)
+    r = np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]])
+    return r @ cov @ r.T

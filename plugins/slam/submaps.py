@@ -1,0 +1,82 @@
+"""Submaps: small probability grids built from a run of consecutive scans (Hess et al. §IV-A).
+
+Two submaps are active at a time: every scan goes into both, a new one starts every
+``scans_per_submap`` scans, and a submap is finished when it holds twice that many. Scans are
+matched against the older active submap, which is the more complete one, so a fresh submap is
+never the only reference. A finished submap no longer changes: its grid serves loop closure.
+Each submap's grid lives in the local SLAM frame; the pose graph corrects it as a rigid whole
+through the node it started at.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+from sojourn.plugins.slam.grid import GridConfig, ProbabilityGrid
+from sojourn.plugins.slam.matching import BranchAndBound, MatchField, transform
+
+
+class SubmapConfig(BaseModel):
+    scans_per_submap: int = Field(25, ge=2, description="a new submap starts every this many scans; a submap "
+                                  "is finished at twice this many")
+    grid: GridConfig = Field(default_factory=GridConfig, description="resolution and hit/miss model of the submaps")
+
+
+@dataclass
+class Submap:
+    index: int
+    origin_node: int
+    origin_local: np.ndarray             # local pose (x, y, θ) of its first node
+    grid: ProbabilityGrid
+    nodes: list[int] = field(default_factory=list)
+    finished: bool = False
+    _field: MatchField | None = None
+    _field_blur: float = -1.0
+    _bnb: BranchAndBound | None = None
+
+    def insert(self, node: int, local_pose: np.ndarray, hits: np.ndarray, misses: np.ndarray,
+               origin: np.ndarray) -> None:
+        self.grid.insert(transform(local_pose, origin[None])[0], transform(local_pose, hits),
+                         transform(local_pose, misses))
+        self.nodes.append(node)
+        self._field = None
+
+    def field(self, blur_sigma: float) -> MatchField:
+        if self._field is None or self._field_blur != blur_sigma:
+            self._field, self._field_blur = MatchField(self.grid, blur_sigma), blur_sigma
+        return self._field
+
+    def branch_and_bound(self, blur_sigma: float, depth: int) -> BranchAndBound:
+        """The loop-closure search structure, built once the submap is finished."""
+        if self._bnb is None or self._bnb.depth != depth:
+            self._bnb = BranchAndBound(self.field(blur_sigma), depth)
+        return self._bnb
+
+
+class Submaps:
+    def __init__(self, config: SubmapConfig):
+        self.config = config
+        self.all: list[Submap] = []
+        self.active: list[Submap] = []
+
+    def matching_submap(self) -> Submap | None:
+        """The submap a new scan is matched against: the oldest active one, if it has a scan."""
+        return self.active[0] if self.active and self.active[0].nodes else None
+
+    def insert(self, node: int, local_pose: np.ndarray, hits: np.ndarray, misses: np.ndarray,
+               origin: np.ndarray) -> None:
+        n = self.config.scans_per_submap
+        if not self.active or len(self.active[-1].nodes) >= n:
+            self._start(node, local_pose)
+        for submap in self.active:
+            submap.insert(node, local_pose, hits, misses, origin)
+        if len(self.active[0].nodes) >= 2 * n:
+            self.active.pop(0).finished = True
+
+    def _start(self, node: int, local_pose: np.ndarray) -> None:
+        submap = Submap(len(self.all), node, local_pose.copy(), ProbabilityGrid(self.config.grid))
+        self.all.append(submap)
+        self.active.append(submap)
