@@ -156,11 +156,10 @@ def test_nan_points_are_dropped_and_the_rest_kept():
     rng = np.random.default_rng(6)
     cloud, _ = scene(rng)
     clean, _ = stages(cloud)
-    spoilt = cloud.copy()
-    spoilt[rng.choice(len(cloud), 5000, replace=False), rng.integers(0, 3, 5000)] = np.nan
-    ranges, _ = stages(np.vstack([cloud, spoilt[np.isnan(spoilt).any(axis=1)]]))
-    assert np.array_equal(np.isfinite(ranges), np.isfinite(clean)) or \
-        abs(np.isfinite(ranges).sum() - np.isfinite(clean).sum()) <= 3   # other random draws, same scene
+    spoilt = np.vstack([cloud, cloud[:5000]])
+    spoilt[len(cloud) + np.arange(5000), rng.integers(0, 3, 5000)] = rng.choice([np.nan, np.inf, -np.inf], 5000)
+    ranges, _ = stages(spoilt)
+    assert np.isfinite(clean).sum() > 20 and np.array_equal(ranges, clean)   # same seeds, same points left
 
 
 def test_roi_keeps_the_box_bounds_included():
