@@ -28,7 +28,9 @@ class StereoConfig(_Section):
 
     min_disparity_px: float = Field(1.5, gt=0, description="nearest accepted disparity: beyond fx·b/this "
                                     "(7.6 m by default) depth is too uncertain to help the motion")
-    max_disparity_px: float = Field(60.0, gt=0, description="largest disparity searched (nearest depth fx·b/this)")
+    max_disparity_px: float = Field(25.0, gt=0, description="largest accepted disparity (nearest depth fx·b/this, "
+                                    "0.46 m by default): nearer ground leaves the view or changes scale too much "
+                                    "to be tracked beyond a frame or two, and would only force keyframes")
     max_row_error_px: float = Field(1.0, gt=0, description="epipolar constraint: a rectified match lies on the same row")
     max_check_error_px: float = Field(0.5, gt=0, description="left→right→left round trip must come back this close")
 
@@ -49,6 +51,8 @@ class MotionConfig(_Section):
     ransac_threshold_px: float = Field(1.5, gt=0, description="reprojection error of a RANSAC inlier")
     ransac_iterations: int = Field(100, ge=10, description="RANSAC iterations")
     ransac_confidence: float = Field(0.999, gt=0, lt=1, description="RANSAC stops once this sure of its best set")
+    ransac_seed: int = Field(0, description="seed of OpenCV's RNG before each RANSAC: a frame's result depends on "
+                             "its input alone")
     min_inliers: int = Field(25, ge=6, description="fewer inliers: the frame is rejected and the pose carried "
                              "on by the last good motion")
     min_texture_std: float = Field(4.0, ge=0, description="grey-level standard deviation below which a frame is "
@@ -62,7 +66,8 @@ class KeyframeConfig(_Section):
     """When to take a new keyframe (re-detect and re-triangulate): tracking against a keyframe
     for as long as it holds keeps the drift from growing frame by frame."""
 
-    min_tracked: int = Field(120, ge=6, description="new keyframe when fewer inliers than this remain")
+    min_tracked: int = Field(50, ge=6, description="new keyframe when fewer inliers than this remain (of the "
+                             "~200 a keyframe starts with); fewer keyframes, less drift, but PnP needs enough points")
     max_translation_m: float = Field(0.6, gt=0, description="new keyframe after moving this far from the last")
     max_rotation_deg: float = Field(20.0, gt=0, description="new keyframe after turning this much")
 
