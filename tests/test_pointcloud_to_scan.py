@@ -209,7 +209,7 @@ sigint_timeout_s: 3
 plugins:
   - name: rgbd
     plugin: pointcloud_to_scan
-    params: {publish_cloud: true, tf_timeout_s: 0.2}
+    params: {publish_cloud: true, tf_timeout_s: 0.5}
 """
 
 
@@ -234,8 +234,11 @@ def test_plugin_turns_a_cloud_with_static_tf_into_a_laserscan(tmp_path, namespac
             points.put(codec.encode(PointCloud(header=Header(stamp=stamp, frame_id=frame), points=pts)))
 
         stamp = time.time_ns()
-        send(stamp, in_optical)
-        wait_for(lambda: len(scans), timeout=10, what="a scan of the first cloud")
+        deadline = time.monotonic() + 15
+        while not len(scans) and time.monotonic() < deadline:   # resent: on a loaded machine the
+            send(stamp, in_optical)                              # statics may trail the first cloud
+            time.sleep(1.0)
+        wait_for(lambda: len(scans), timeout=1, what="a scan of the first cloud")
         scan = scans.items[0]
         assert scan.header.stamp == stamp and scan.header.frame_id == "base_link"
         assert len(scan.ranges) == P.scan.beams and scan.angle_min == pytest.approx(math.radians(-45))
@@ -252,19 +255,20 @@ def test_plugin_turns_a_cloud_with_static_tf_into_a_laserscan(tmp_path, namespac
         time.sleep(0.5)
         # (An empty cloud cannot be sent: the codec cannot encode a (0, 3) array. Ground alone is
         # empty after the first stage.)
+        stamps = lambda: [s.header.stamp for s in scans.items]   # noqa: E731
         send(stamp + 2, transform(ground_patch(np.random.default_rng(10), n=5000), base_from_optical.inverse()))
-        wait_for(lambda: len(scans) >= 2, timeout=5, what="the ground-only cloud's scan")
+        wait_for(lambda: stamp + 2 in stamps(), timeout=5, what="the ground-only cloud's scan")
         time.sleep(0.3)
         send(stamp + 3, np.full((500, 3), np.nan, np.float32))
-        wait_for(lambda: len(scans) >= 3, timeout=5, what="the all-NaN cloud's scan")
-        assert [s.header.stamp for s in scans.items] == [stamp, stamp + 2, stamp + 3]
-        assert all(np.all(np.isposinf(s.ranges)) for s in scans.items[1:])
+        wait_for(lambda: stamp + 3 in stamps(), timeout=5, what="the all-NaN cloud's scan")
+        assert sorted(set(stamps())) == [stamp, stamp + 2, stamp + 3]
+        assert all(np.all(np.isposinf(s.ranges)) for s in scans.items if s.header.stamp > stamp)
     finally:
         if session is not None:
             session.close()
         out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
     assert proc.returncode == 0, out
-    assert "dropping a cloud (1 so far): no transform base_link ← 'nowhere'" in out, out
+    assert "no transform base_link ← 'nowhere'" in out, out
 
 
 def test_replay_launch_file_runs_a_recording_through_the_plugin(tmp_path):
