@@ -152,6 +152,16 @@ def test_empty_and_all_nan_clouds_give_an_empty_scan():
         assert len(reduced) == 0 and len(ranges) == P.scan.beams and np.all(np.isposinf(ranges))
 
 
+def test_degenerate_clouds_give_a_scan_not_an_exception():
+    one_point = np.tile(np.float32([[3.0, 0.0, 0.2]]), (500, 1))
+    line = np.column_stack([np.linspace(1, 5, 500), np.zeros(500), np.full(500, 0.2)]).astype(np.float32)
+    for cloud in (one_point, line, one_point[:2]):
+        assert fit_ground(cloud, P.ground, np.random.default_rng(0)) is None   # no plane through a line
+        ranges, _ = stages(cloud)
+        # One beam (bearing 0) reads a point of the cloud's: the nearest of the random 5 %, averaged.
+        assert np.isfinite(ranges).sum() == 1 and cloud[:, 0].min() <= ranges[beam(P.scan, 0.0)] <= cloud[:, 0].max()
+
+
 def test_nan_points_are_dropped_and_the_rest_kept():
     rng = np.random.default_rng(6)
     cloud, _ = scene(rng)
