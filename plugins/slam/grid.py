@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 from pydantic import BaseModel, Field
 
@@ -86,7 +87,7 @@ class ProbabilityGrid:
         free = self._traverse(origin, ends)
         hit_cells = self.cells(hits)
         hit_flat = np.unique(hit_cells[:, 0] * w + hit_cells[:, 1])
-        free_flat = np.setdiff1d(free, hit_flat, assume_unique=True)
+        free_flat = free[~np.isin(free, hit_flat, assume_unique=True)]
         lo = self.logodds.reshape(-1)
         lo[free_flat] = np.maximum(lo[free_flat] + self._miss, self._lo)
         lo[hit_flat] = np.minimum(lo[hit_flat] + self._hit, self._hi)
@@ -95,18 +96,20 @@ class ProbabilityGrid:
         kn[hit_flat] = True
 
     def _traverse(self, origin: np.ndarray, ends: np.ndarray) -> np.ndarray:
-        """Unique flat indices of the cells each beam crosses before its end, sampled at half a
-        cell (a beam may clip a corner between samples; the next scan's beams fill such gaps)."""
-        delta = ends - origin
-        length = np.hypot(delta[:, 0], delta[:, 1])
-        steps = np.maximum(np.ceil(length / (0.5 * self.res)).astype(np.int64), 1)
-        beam = np.repeat(np.arange(len(ends)), steps)
-        start = np.cumsum(steps) - steps
-        k = np.arange(beam.size) - np.repeat(start, steps)
-        t = (k / np.repeat(steps, steps))[:, None]       # in [0, 1): stops before the end point
-        cells = self.cells(origin + t * delta[beam])
-        w = self.shape[1]
-        return np.unique(cells[:, 0] * w + cells[:, 1])
+        """Unique flat indices of the cells each beam crosses, its end cell included (the caller
+        takes the hits out): Bresenham lines drawn by OpenCV in one call, at 1/16-cell precision,
+        on a mask of the scan's bounding box."""
+        rc = np.vstack([self.cells(origin[None]), self.cells(ends)])
+        (r0, c0), (r1, c1) = rc.min(0), rc.max(0) + 1
+        mask = np.zeros((r1 - r0, c1 - c0), np.uint8)
+        corner = self.origin + np.array([c0, r0]) * self.res
+        to_px = lambda xy: np.rint(((xy - corner) / self.res - 0.5) * 16).astype(np.int32)  # noqa: E731
+        segments = np.empty((len(ends), 2, 2), np.int32)
+        segments[:, 0] = to_px(origin[None])
+        segments[:, 1] = to_px(ends)
+        cv2.polylines(mask, list(segments), False, 1, 1, cv2.LINE_8, 4)
+        rows, cols = np.nonzero(mask)
+        return (rows + r0) * self.shape[1] + (cols + c0)
 
     # -- reading -------------------------------------------------------------------------------
     def probability(self) -> np.ndarray:

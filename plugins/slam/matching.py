@@ -87,6 +87,7 @@ class LocalMatchConfig(BaseModel):
                                  "(0 skips the search: refinement only)")
     angular_window: float = Field(math.radians(8), ge=0, description="correlative search: ± rad around the prior")
     angular_step: float = Field(math.radians(0.5), gt=0, description="correlative search: rad between angles")
+    search_points: int = Field(300, ge=10, description="correlative search: at most this many of the scan's points")
     prior_distance_weight: float = Field(0.5, ge=0, description="correlative search: score lost per m away from "
                                          "the prior, so a flat field keeps the prior")
     blur_sigma: float = Field(1.0, ge=0, description="Gaussian blur of the grid for refinement, in cells: widens "
@@ -112,18 +113,13 @@ def correlative_search(field: MatchField, points: np.ndarray, prior: np.ndarray,
     dx, dy = dx.ravel(), dy.ravel()
     penalty = c.prior_distance_weight * (np.hypot(dx, dy) + 0.1 * np.abs(angles[:, None] - prior[2]))
     h, w = field.smooth.shape
-    best, best_score = prior.copy(), -np.inf
     step_cells = np.column_stack([np.rint(dy / field.res), np.rint(dx / field.res)]).astype(np.int64)
-    for a, theta in enumerate(angles):
-        base = field.cells(transform(np.array([prior[0], prior[1], theta]), points))
-        rc = base[None, :, :] + step_cells[:, None, :]
-        r = np.clip(rc[..., 0], 0, h - 1)
-        cc = np.clip(rc[..., 1], 0, w - 1)
-        scores = field.smooth[r, cc].mean(axis=1) - penalty[a]
-        i = int(np.argmax(scores))
-        if scores[i] > best_score:
-            best_score = float(scores[i])
-            best = np.array([prior[0] + dx[i], prior[1] + dy[i], theta])
+    base = np.stack([field.cells(transform(np.array([prior[0], prior[1], a]), points)) for a in angles])
+    r = np.clip(base[:, None, :, 0] + step_cells[None, :, None, 0], 0, h - 1)    # angle × offset × point
+    cc = np.clip(base[:, None, :, 1] + step_cells[None, :, None, 1], 0, w - 1)
+    scores = field.smooth[r, cc].mean(axis=2) - penalty
+    a, i = np.unravel_index(int(np.argmax(scores)), scores.shape)
+    best, best_score = np.array([prior[0] + dx[i], prior[1] + dy[i], angles[a]]), float(scores[a, i])
     return best, best_score
 
 
@@ -233,39 +229,43 @@ class BranchAndBound:
         angles = center[2] + np.arange(-n_ang, n_ang + 1) * step
         w_cells = int(math.ceil(linear_window / f.res))
         base = [f.cells(transform(np.array([center[0], center[1], a]), points)) for a in angles]
-        h, w = f.p.shape
         top = self.depth - 1
-        size = 1 << top
-        offs = np.arange(-w_cells, w_cells + 1, size)
-        cand = [(a, dr, dc) for a in range(len(angles)) for dr in offs for dc in offs]
+        offs = np.arange(-w_cells, w_cells + 1, 1 << top)
+        dr, dc = (g.ravel() for g in np.meshgrid(offs, offs, indexing="ij"))
+        tops = np.stack([self._bounds(top, cells, dr, dc) for cells in base])      # angle × block
         self.best, self.best_score = None, min_score
-        scores = np.array([self._bound(top, base[a], dr, dc, h, w) for a, dr, dc in cand])
-        self._descend(top, cand, scores, base, w_cells, h, w)
+        for flat in np.argsort(-tops, axis=None, kind="stable"):   # best-first over all angles
+            a, i = divmod(int(flat), len(dr))
+            if tops[a, i] <= self.best_score:
+                break
+            self._descend(top, base[a], dr[i:i + 1], dc[i:i + 1], tops[a, i:i + 1], a, w_cells)
         if self.best is None:
             return None
         a, dr, dc = self.best
         pose = np.array([center[0] + dc * f.res, center[1] + dr * f.res, angles[a]])
         return pose, self.best_score
 
-    def _bound(self, level: int, cells: np.ndarray, dr: int, dc: int, h: int, w: int) -> float:
+    def _bounds(self, level: int, cells: np.ndarray, dr: np.ndarray, dc: np.ndarray) -> np.ndarray:
+        """Score bound of each translation (dr, dc) (cells) at ``level``. Indices are clipped into
+        the grid: the border is floor-valued at level 0, and at higher levels a clipped read is the
+        maximum over a block that holds the inside part of the true one, so still a bound."""
         grid = self.levels[level]
-        r = cells[:, 0] + dr
-        c = cells[:, 1] + dc
-        ok = (r >= 0) & (r < h) & (c >= 0) & (c < w)
-        values = np.full(len(cells), self.field.floor, np.float32)
-        values[ok] = grid[r[ok], c[ok]]
-        return float(values.mean())
+        h, w = grid.shape
+        r = np.clip(cells[None, :, 0] + dr[:, None], 0, h - 1)
+        c = np.clip(cells[None, :, 1] + dc[:, None], 0, w - 1)
+        return grid[r, c].mean(axis=1)
 
-    def _descend(self, level: int, cand: list, scores: np.ndarray, base: list, w_cells: int, h: int, w: int) -> None:
+    def _descend(self, level: int, cells: np.ndarray, dr: np.ndarray, dc: np.ndarray, scores: np.ndarray,
+                 angle: int, w_cells: int) -> None:
         for i in np.argsort(-scores, kind="stable"):
             if scores[i] <= self.best_score:
                 return                      # sorted: nothing after this can win either
-            a, dr, dc = cand[i]
             if level == 0:
-                self.best, self.best_score = cand[i], float(scores[i])
+                self.best, self.best_score = (angle, int(dr[i]), int(dc[i])), float(scores[i])
                 continue
             half = 1 << (level - 1)
-            children = [(a, dr + er, dc + ec) for er in (0, half) for ec in (0, half)
-                        if dr + er <= w_cells and dc + ec <= w_cells]
-            child_scores = np.array([self._bound(level - 1, base[a], r, c, h, w) for _, r, c in children])
-            self._descend(level - 1, children, child_scores, base, w_cells, h, w)
+            cr = dr[i] + np.array([0, 0, half, half])
+            cc = dc[i] + np.array([0, half, 0, half])
+            keep = (cr <= w_cells) & (cc <= w_cells)
+            cr, cc = cr[keep], cc[keep]
+            self._descend(level - 1, cells, cr, cc, self._bounds(level - 1, cells, cr, cc), angle, w_cells)

@@ -56,11 +56,11 @@ def voxel_filter(points: np.ndarray, size: float) -> np.ndarray:
     """The mean of the points in each cell of a ``size`` grid, one point per occupied cell."""
     if len(points) == 0:
         return points.reshape(0, 2)
-    keys = np.floor(points / size).astype(np.int64)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    inverse = inverse.ravel()
-    sums = np.zeros((len(counts), 2))
-    np.add.at(sums, inverse, points)
+    cell = np.floor(points / size).astype(np.int64)
+    cell -= cell.min(0)
+    keys = cell[:, 0] * (int(cell[:, 1].max()) + 1) + cell[:, 1]
+    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    sums = np.column_stack([np.bincount(inverse, points[:, 0]), np.bincount(inverse, points[:, 1])])
     return sums / counts[:, None]
 
 

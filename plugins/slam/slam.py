@@ -149,7 +149,8 @@ class Slam2D:
         if submap is None or len(hits) < c.min_local_points:
             return prior, None, math.nan
         field = submap.field(c.local.blur_sigma)
-        start, _ = (correlative_search(field, hits, prior, c.local, scale=3.0 if gap else 1.0)
+        start, _ = (correlative_search(field, spread_subsample(hits, c.local.search_points), prior, c.local,
+                                       scale=3.0 if gap else 1.0)
                     if c.local.linear_window > 0 else (prior, 0.0))
         pose, cov = refine(field, hits, start, start if gap else prior, c.local)
         score = field.score(transform(pose, hits))

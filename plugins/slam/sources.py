@@ -83,50 +83,52 @@ def pick_topic(topics: dict[str, str], type_name: str, prefer_suffix: str, what:
     raise ValueError(f"cannot tell which {what} topic to use ({of_type or 'none'}): name one")
 
 
+def _pose_of(msg) -> tuple[float, float, float]:
+    p = msg.pose.pose
+    return p.position.x, p.position.y, _yaw(p.orientation)
+
+
 def read_odometry(path: str | Path, key: str) -> PoseTrack:
+    """The planar poses of the Odometry messages on ``key`` (the ground truth, say), by stamp."""
     from sojourn.core.recording import read_messages
 
-    stamps, poses = [], []
-    for _, _, log_time, msg in read_messages(path, [key]):
-        p = msg.pose.pose
-        stamps.append(msg.header.stamp or log_time)
-        poses.append((p.position.x, p.position.y, _yaw(p.orientation)))
-    return PoseTrack(np.array(stamps, dtype=np.int64), np.array(poses).reshape(-1, 3))
+    samples = [(msg.header.stamp or t, *_pose_of(msg)) for _, _, t, msg in read_messages(path, [key])]
+    data = np.array(samples, dtype=np.float64).reshape(-1, 4)
+    return PoseTrack(np.array([s[0] for s in samples], dtype=np.int64), data[:, 1:])
 
 
-def sensor_pose_in_base(path: str | Path, sensor_frame: str, base_frame: str) -> np.ndarray:
-    """The scanner's planar pose in the base frame, from the recording's static transforms."""
+def mcap_scans(path: str | Path, config: ScanConfig, scan_key: str | None = None, odom_key: str | None = None,
+               base_frame: str = "base_link") -> Iterator[ScanRecord]:
+    """The scans on ``scan_key`` (default: the recording's LaserScan topic) with the odometry of
+    ``odom_key`` (default: its Odometry topic ending in /odom) interpolated at their stamps, and
+    the scanner's mount from the recorded static transforms. One pass over the file."""
     from sojourn.core.recording import read_messages
     from sojourn.core.tf import insert
     from sojourn.core.tf_buffer import TransformBuffer
     from sojourn.core.transforms import yaw_from_quat
 
-    if sensor_frame == base_frame:
-        return np.zeros(3)
-    buffer = TransformBuffer()
-    for key, type_name, _, msg in read_messages(path):
-        if type_name == "sojourn/TFMessage" and key.endswith("tf_static"):
-            insert(buffer, msg, static=True)
-    tf = buffer.lookup(base_frame, sensor_frame)
-    return np.array([tf.translation[0], tf.translation[1], yaw_from_quat(tf.rotation)])
-
-
-def mcap_scans(path: str | Path, config: ScanConfig, scan_key: str | None = None, odom_key: str | None = None,
-               base_frame: str = "base_link") -> Iterator[ScanRecord]:
-    from sojourn.core.recording import read_messages
-
     topics = mcap_topics(path)
     scan_key = pick_topic(topics, "sojourn/LaserScan", "/scan", "scan", scan_key)
     odom_key = pick_topic(topics, "sojourn/Odometry", "/odom", "odometry", odom_key)
-    odom = read_odometry(path, odom_key)
+    statics = [k for k, t in topics.items() if t == "sojourn/TFMessage" and k.endswith("tf_static")]
+    buffer, scans, odom = TransformBuffer(), [], []
+    for key, _, log_time, msg in read_messages(path, [scan_key, odom_key, *statics]):
+        if key == scan_key:
+            scans.append((msg.header.stamp or log_time, msg))
+        elif key == odom_key:
+            odom.append((msg.header.stamp or log_time, *_pose_of(msg)))
+        else:
+            insert(buffer, msg, static=True)
+    track = PoseTrack(np.array([o[0] for o in odom], dtype=np.int64), np.array([o[1:] for o in odom]).reshape(-1, 3))
     mounts: dict[str, np.ndarray] = {}
-    for _, _, log_time, msg in read_messages(path, [scan_key]):
+    for stamp, msg in sorted(scans, key=lambda s: s[0]):
         frame = msg.header.frame_id or base_frame
         if frame not in mounts:
-            mounts[frame] = sensor_pose_in_base(path, frame, base_frame)
-        stamp = msg.header.stamp or log_time
+            tf = buffer.lookup(base_frame, frame) if frame != base_frame else None
+            mounts[frame] = np.zeros(3) if tf is None else \
+                np.array([tf.translation[0], tf.translation[1], yaw_from_quat(tf.rotation)])
         scan = Scan.from_ranges(msg.ranges, msg.bearings(), config, mounts[frame], msg.range_min, msg.range_max)
-        yield ScanRecord(stamp, scan, odom.at(stamp))
+        yield ScanRecord(stamp, scan, track.at(stamp))
 
 
 # -- CARMEN ------------------------------------------------------------------------------------------
