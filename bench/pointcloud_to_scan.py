@@ -3,14 +3,15 @@ rendered in process by the depth camera (640×360, the D435 defaults) in the def
 poses along the figure-eight with the rover sitting on the terrain (its pitch and roll follow the
 relief under its wheels; ``sojourn.plugins.pointcloud_to_scan.rendered``).
 
-    .venv/bin/python bench/pointcloud_to_scan.py               # 6 poses × 20 repeats, ~1 min
+    .venv/bin/python bench/pointcloud_to_scan.py               # 6 poses × 20 repeats, ~30 s
     .venv/bin/python bench/pointcloud_to_scan.py --quick       # 2 poses × 3 repeats
 
 Baselines measured in the same run: rendering the frame (the depth camera's own cost, open3d on
 every core) and decoding the cloud's message (what the plugin pays to receive it). The stages run
 on one core (BLAS threads pinned to 1 before numpy loads); `total` is their wall time, `cpu` the
-CPU time of the thread that ran them (what a busy machine's preemption does not add). Ground-truth labels (the world mesh nearest
-to each point, the ground being mesh 0) give the share of ground among the points after each stage.
+CPU time of the thread that ran them (without what a busy machine's preemption adds). Ground-truth
+labels (the world mesh nearest to each point, the ground being mesh 0) give the share of ground
+among the points after each stage.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from sojourn.plugins.pointcloud_to_scan.projection import project  # noqa: E402
 from sojourn.plugins.pointcloud_to_scan.rendered import RockField, track_poses  # noqa: E402
 from sojourn.plugins.pointcloud_to_scan.roi import crop  # noqa: E402
 from sojourn.schemas import Header, PointCloud  # noqa: E402
+
 
 def timed(fn, *args):
     t = time.perf_counter()
