@@ -5,6 +5,8 @@ per frame, next to the wheel odometry of the same recording.
     .venv/bin/python bench/visual_odometry.py --plot docs/images/visual_odometry_figure8.png
     .venv/bin/python bench/visual_odometry.py --frames 100          # the first 50 s only
     .venv/bin/python bench/visual_odometry.py --cache /tmp/vo_pairs # keep the renders for a re-run
+    .venv/bin/python bench/visual_odometry.py --recorded-images --recording runs/figure8/fast_lockstep.mcap
+    .venv/bin/python bench/visual_odometry.py --compare runs/demo/visual_odometry.mcap   # the plugin's output
 
 The recording's stereo images are too sparse (its sensors could not keep up with the unpaced
 physics: 0.1 Hz), so the pairs are rendered here, offline, with the stereo camera's own renderer
@@ -12,13 +14,18 @@ physics: 0.1 Hz), so the pairs are rendered here, offline, with the stereo camer
 every 1/camera_hz seconds of sim time, camera_hz being launch/record_figure8.yaml's. Both estimates
 and the ground truth are expressed from their own start pose (no fitting); the error is the
 distance in the x–y plane. Drift is the final error over the distance driven. ms/frame times
-``StereoOdometry.process_frame`` alone (rendering apart), with OpenCV on one thread: the rate it
-sustains live on one core is 1000 / that.
+``StereoOdometry.process_frame`` alone (rendering apart), wall and CPU time of its thread, with
+OpenCV on one thread: the rate it sustains live on one core is 1000 / that.
+
+``--recorded-images`` takes the recording's own pairs instead (a recording made in lockstep has
+them at the camera rate); ``--compare`` scores a recording of launch/replay_visual_odometry.yaml:
+the plugin's ``rover/stereo/odom`` against the ground truth, at its stamps.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -58,6 +65,17 @@ def at(stamps: np.ndarray, poses: list[RigidTransform], t: int) -> RigidTransfor
     return poses[i - 1].interpolate(poses[i], float(np.clip(f, 0.0, 1.0)))
 
 
+def recorded_pairs(path: Path, limit: int | None) -> tuple[np.ndarray, list[dict[str, np.ndarray]]]:
+    """The recording's left/right mono8 pairs with one stamp, in stamp order."""
+    halves: dict[int, dict[str, np.ndarray]] = {}
+    for key, _, _, msg in read_messages(path, ["rover/left/image_raw", "rover/right/image_raw"]):
+        halves.setdefault(msg.header.stamp, {})["left" if "/left/" in key else "right"] = msg.data
+    stamps = sorted(s for s, h in halves.items() if len(h) == 2)[:limit]
+    if len(stamps) < 2:
+        raise SystemExit(f"{path} has fewer than two stereo pairs")
+    return np.array(stamps, dtype=np.int64), [halves[s] for s in stamps]
+
+
 def errors(truth: list[RigidTransform], estimate: list[RigidTransform]) -> np.ndarray:
     """x–y distance between the two, each expressed from its own first pose."""
     g0, e0 = truth[0].inverse(), estimate[0].inverse()
@@ -80,7 +98,12 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (1: the one-core figure)")
     ap.add_argument("--cache", type=Path, help="folder to keep rendered pairs in, and to read them from")
     ap.add_argument("--plot", type=Path, help="write a top view of the trajectories here (PNG)")
+    ap.add_argument("--recorded-images", action="store_true", help="the recording's pairs, not renders")
+    ap.add_argument("--compare", type=Path, metavar="MCAP", help="score the visual odometry recorded in this file "
+                    "(launch/replay_visual_odometry.yaml's output) instead of running it")
     a = ap.parse_args()
+    if a.compare:
+        return compare(a.compare, a.plot)
 
     import cv2
 
@@ -93,6 +116,10 @@ def main() -> None:
     wo_stamps, wo = trajectory(a.recording, "rover/odom")
     start, end = max(gt_stamps[0], wo_stamps[0]), min(gt_stamps[-1], wo_stamps[-1])
     stamps = np.arange(start, end + 1, int(round(1e9 / hz)), dtype=np.int64)[:a.frames]
+    recorded = None
+    if a.recorded_images:
+        stamps, recorded = recorded_pairs(a.recording, a.frames)
+        hz = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
 
     renderer = StereoRenderer(raycasting_scene(build_meshes(load_world(DEFAULT_WORLD))), StereoCamera.Params())
     infos = renderer.camera_infos(0)
@@ -100,7 +127,7 @@ def main() -> None:
     base_from_cam = renderer.base_from_optical["left"]
     vo = StereoOdometry(rig, VoConfig())
 
-    truth, visual, wheel, vo_ms, render_s = [], [], [], [], 0.0
+    truth, visual, wheel, vo_ms, vo_cpu_ms, render_s = [], [], [], [], [], 0.0
     rejected = keyframes = 0
     if a.cache:
         a.cache.mkdir(parents=True, exist_ok=True)
@@ -108,15 +135,18 @@ def main() -> None:
         pose = at(gt_stamps, gt, int(stamp))
         cached = a.cache / f"{n:05d}.npz" if a.cache else None
         t0 = time.perf_counter()
-        if cached is not None and cached.exists():
+        if recorded is not None:
+            pair = recorded[n]
+        elif cached is not None and cached.exists():
             pair = dict(np.load(cached))
         else:
             pair = renderer.render(pose)
             if cached is not None:
                 np.savez(cached, **pair)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.thread_time()
         result = vo.process_frame(pair["left"], pair["right"], stamp * 1e-9)
         vo_ms.append(1000 * (time.perf_counter() - t1))
+        vo_cpu_ms.append(1000 * (time.thread_time() - c1))
         render_s += t1 - t0
         rejected += not result.accepted
         keyframes += result.keyframe
@@ -126,44 +156,76 @@ def main() -> None:
         if n % 50 == 0:
             print(f"  frame {n}/{len(stamps)}: {result.inliers} inliers, {result.reason or 'ok'}", file=sys.stderr)
 
-    # Distance driven: along the 50 Hz ground truth over the benchmarked span.
+    distance = driven(gt_stamps, gt, stamps)
+    ms, cpu = np.array(vo_ms[1:]), np.array(vo_cpu_ms[1:])  # the first frame only starts the odometry
+    source = "recorded" if recorded is not None else "rendered"
+    print(f"\n{a.recording.name}: {len(stamps)} {source} stereo pairs at {hz:g} Hz over "
+          f"{(stamps[-1] - stamps[0]) * 1e-9:.0f} s of sim time; {keyframes} keyframes, {rejected} frames rejected; "
+          f"rendering took {render_s:.0f} s\n")
+    vo_err, wo_err = table(distance, truth, visual, wheel,
+                           f"{ms.mean():.1f} wall (median {np.median(ms):.1f}, p95 {np.percentile(ms, 95):.1f}); "
+                           f"{cpu.mean():.1f} CPU (p95 {np.percentile(cpu, 95):.1f})")
+    print(f"sustained rate on {a.threads} OpenCV thread(s): {1000 / ms.mean():.0f} Hz at the mean wall time, "
+          f"{1000 / np.percentile(ms, 95):.0f} Hz at its p95, {1000 / cpu.mean():.0f} Hz at the mean CPU time; "
+          f"load average {os.getloadavg()[0]:.1f}")
+    if a.plot:
+        plot(a.plot, distance, truth, visual, wheel, vo_err, wo_err)
+
+
+def driven(gt_stamps: np.ndarray, gt: list[RigidTransform], stamps: np.ndarray) -> float:
+    """Distance driven in the plane, along the 50 Hz ground truth over the span of ``stamps``."""
     span = (gt_stamps >= stamps[0]) & (gt_stamps <= stamps[-1])
     xy = np.array([p.translation[:2] for p, keep in zip(gt, span) if keep])
-    distance = float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
+    return float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
+
+
+def table(distance, truth, visual, wheel, ms: str) -> tuple[np.ndarray, np.ndarray]:
     vo_err, wo_err = errors(truth, visual), errors(truth, wheel)
-    ms = np.array(vo_ms[1:])  # the first frame only starts the odometry
-    print(f"\n{a.recording.name}: {len(stamps)} stereo pairs at {hz:g} Hz over {(stamps[-1] - stamps[0]) * 1e-9:.0f} s "
-          f"of sim time; {keyframes} keyframes, {rejected} frames rejected; rendering took {render_s:.0f} s\n")
     print("| odometry | frames | distance m | drift % | mean error m | σ m | final m | max m | ms/frame |")
     print("|---|---|---|---|---|---|---|---|---|")
-    print(row("visual (stereo)", len(stamps), distance, vo_err,
-              f"{ms.mean():.1f} (median {np.median(ms):.1f}, p95 {np.percentile(ms, 95):.1f})"))
-    print(row("wheel (same recording)", len(stamps), distance, wo_err, "–"))
-    print(f"\nmean error ratio visual / wheel: {vo_err.mean() / wo_err.mean():.2f}; "
-          f"thesis VO: mean 1.79 m, σ 1.16 m; sustained rate on {a.threads} OpenCV thread(s): "
-          f"{1000 / ms.mean():.0f} Hz mean, {1000 / np.percentile(ms, 95):.0f} Hz at p95")
+    print(row("visual (stereo)", len(truth), distance, vo_err, ms))
+    print(row("wheel (same recording)", len(truth), distance, wo_err, "–"))
+    print(f"\nmean error ratio visual / wheel: {vo_err.mean() / wo_err.mean():.2f} "
+          f"(thesis VO: mean 1.79 m, σ 1.16 m; thesis wheel odometer: mean 4.04 m)")
+    return vo_err, wo_err
 
-    if a.plot:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
 
-        fig, ax = plt.subplots(figsize=(8, 5))
-        for poses, label, style in ((truth, "ground truth", "k-"), (visual, "visual odometry", "C0-"),
-                                    (wheel, "wheel odometry", "C3--")):
-            p0 = poses[0].inverse()
-            xy = np.array([(p0 @ p).translation[:2] for p in poses])
-            ax.plot(xy[:, 0], xy[:, 1], style, label=label, lw=1.2)
-        ax.set_aspect("equal")
-        ax.set_xlabel("x from start, m")
-        ax.set_ylabel("y from start, m")
-        ax.set_title(f"figure-eight, {distance:.0f} m: visual mean error {vo_err.mean():.2f} m, "
-                     f"wheel {wo_err.mean():.2f} m")
-        ax.legend()
-        fig.tight_layout()
-        a.plot.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(a.plot, dpi=110)
-        print(f"wrote {a.plot}")
+def compare(path: Path, plot_to: Path | None) -> None:
+    """Score a recording that holds the plugin's output, the wheel odometry and the ground truth."""
+    vo_stamps, vo = trajectory(path, "rover/stereo/odom")
+    gt_stamps, gt = trajectory(path, "rover/ground_truth")
+    wo_stamps, wo = trajectory(path, "rover/odom")
+    keep = (vo_stamps >= max(gt_stamps[0], wo_stamps[0])) & (vo_stamps <= min(gt_stamps[-1], wo_stamps[-1]))
+    stamps, visual = vo_stamps[keep], [p for p, k in zip(vo, keep) if k]
+    truth = [at(gt_stamps, gt, int(s)) for s in stamps]
+    wheel = [at(wo_stamps, wo, int(s)) for s in stamps]
+    distance = driven(gt_stamps, gt, stamps)
+    print(f"\n{path.name}: {len(stamps)} visual odometry poses over {(stamps[-1] - stamps[0]) * 1e-9:.0f} s of sim time\n")
+    vo_err, wo_err = table(distance, truth, visual, wheel, "(the plugin's log)")
+    if plot_to:
+        plot(plot_to, distance, truth, visual, wheel, vo_err, wo_err)
+
+
+def plot(path: Path, distance, truth, visual, wheel, vo_err, wo_err) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for poses, label, style in ((truth, "ground truth", "k-"), (visual, "visual odometry", "C0-"),
+                                (wheel, "wheel odometry", "C3--")):
+        p0 = poses[0].inverse()
+        xy = np.array([(p0 @ p).translation[:2] for p in poses])
+        ax.plot(xy[:, 0], xy[:, 1], style, label=label, lw=1.2)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x from start, m")
+    ax.set_ylabel("y from start, m")
+    ax.set_title(f"figure-eight, {distance:.0f} m: mean error visual {vo_err.mean():.2f} m, wheel {wo_err.mean():.2f} m")
+    ax.legend()
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    print(f"wrote {path}")
 
 
 if __name__ == "__main__":

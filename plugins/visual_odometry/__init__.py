@@ -74,6 +74,7 @@ class VisualOdometry(Plugin):
         self._said: dict[str, float] = {}
         self.frames = self.rejected = 0
         self.busy_s = 0.0
+        self.tf  # listen from the start: a replay sends the static transforms once, before the first pair
 
     def on_stop(self) -> None:
         if self.frames:
