@@ -28,11 +28,30 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 DEFAULT_NAMESPACE = "sojourn"
 ENV_ENDPOINT = "SOJOURN_BUS"  # where `sojourn run`, `topic`, ... connect when not told
 ENV_NAMESPACE = "SOJOURN_NAMESPACE"
+ENV_HOST = "SOJOURN_HOST"  # the computer's name in the launch file (set by agents and the launcher)
 _NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_\-.]*$")
 
 
 class BusError(RuntimeError):
     """The bus cannot be reached or configured."""
+
+
+class TlsConfig(BaseModel):
+    """Certificates for ``tls/HOST:PORT`` endpoints (see docs/deployment.md for making them)."""
+
+    model_config = ConfigDict(extra="forbid")
+    root_ca_certificate: str = Field(description="CA certificate (PEM file) that signed every computer's certificate")
+    certificate: str = Field(description="this computer's certificate (PEM), shown both when listening and when connecting")
+    private_key: str = Field(description="this computer's private key (PEM)")
+    mutual: bool = Field(True, description="require a certificate signed by the CA from whoever connects (mTLS)")
+    verify_name_on_connect: bool = Field(True, description="check that a server's certificate names the host connected to")
+
+    def zenoh_entries(self) -> dict[str, Any]:
+        base = "transport/link/tls/"
+        return {base + "root_ca_certificate": self.root_ca_certificate,
+                base + "listen_certificate": self.certificate, base + "listen_private_key": self.private_key,
+                base + "connect_certificate": self.certificate, base + "connect_private_key": self.private_key,
+                base + "enable_mtls": self.mutual, base + "verify_name_on_connect": self.verify_name_on_connect}
 
 
 class BusConfig(BaseModel):
@@ -43,8 +62,23 @@ class BusConfig(BaseModel):
     listen: list[str] = Field(default_factory=lambda: [DEFAULT_ENDPOINT],
                               description="endpoints the launcher listens on; port 0 picks a free port")
     connect: list[str] = Field(default_factory=list, description="other routers to join (other computers)")
+    lease_s: float = Field(3.0, gt=0, description="a link that is silent this long is closed: how fast a lost "
+                           "computer is noticed (Zenoh's default is 10 s)")
+    tls: TlsConfig | None = Field(None, description="certificates for tls/ endpoints")
+    access_control: dict[str, Any] | None = Field(None, description="Zenoh access control (rules, subjects, policies), "
+                                                  "as Zenoh's `access_control` config section")
     zenoh: dict[str, Any] = Field(default_factory=dict,
-                                  description="raw Zenoh config entries by path, e.g. {'transport/link/tls/root_ca_certificate': '...'}")
+                                  description="raw Zenoh config entries by path, e.g. {'transport/link/tx/batch_size': 8192}")
+
+    def zenoh_entries(self) -> dict[str, Any]:
+        """Every Zenoh config entry this adds beyond mode and endpoints, by path."""
+        lease_ms = int(self.lease_s * 1000)
+        entries: dict[str, Any] = {"transport/link/tx/lease": lease_ms, "transport/link/tx/keep_alive": 4}
+        if self.tls is not None:
+            entries.update(self.tls.zenoh_entries())
+        if self.access_control is not None:
+            entries["access_control"] = {"enabled": True, **self.access_control}
+        return {**entries, **self.zenoh}
 
 
 def zenoh_config(mode: str, listen: list[str], connect: list[str], extra: dict[str, Any] | None = None,
@@ -96,7 +130,7 @@ def _open(mode: str, listen: list[str], endpoint: str | None, extra: dict[str, A
 def open_router(cfg: BusConfig) -> tuple[zenoh.Session, list[str]]:
     """The launcher's session, and the endpoints it actually listens on (port 0 resolved)."""
     try:
-        session = zenoh.open(zenoh_config(cfg.mode, cfg.listen, cfg.connect, cfg.zenoh))
+        session = zenoh.open(zenoh_config(cfg.mode, cfg.listen, cfg.connect, cfg.zenoh_entries()))
     except zenoh.ZError as e:
         raise BusError(f"cannot open the bus on {cfg.listen}: {e}") from None
     return session, bound_endpoints(session) or list(cfg.listen)
@@ -134,6 +168,22 @@ def check_name(name: str, what: str = "name") -> str:
 
 def node_token_key(namespace: str, node: str) -> str:
     return f"{namespace}/@node/{node}"
+
+
+AGENT_ROOT = "@sojourn/agent"  # agents serve every namespace, so their keys are outside all of them
+
+
+def agent_key(host: str, what: str = "") -> str:
+    return f"{AGENT_ROOT}/{host}" + (f"/{what}" if what else "")
+
+
+def launcher_token_key(namespace: str) -> str:
+    return f"{namespace}/@launcher"
+
+
+def host_name() -> str:
+    """This computer's name as the launch file knows it."""
+    return os.environ.get(ENV_HOST) or socket.gethostname()
 
 
 def free_port() -> int:

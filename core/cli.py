@@ -62,6 +62,27 @@ def cmd_launch(a: argparse.Namespace) -> int:
     return Launcher(launch, duration_s=a.for_s).run()
 
 
+def cmd_agent(a: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+    from sojourn.core.agent import Agent, AgentConfig
+    from sojourn.core.config import ConfigError, load_model
+    try:
+        cfg = load_model(a.config, AgentConfig, "agent config") if a.config else None
+        fields = cfg.model_dump() if cfg else {}
+        if a.name:
+            fields["name"] = a.name
+        if a.listen or a.connect:
+            fields["bus"] = {**fields.get("bus", {}), **({"listen": a.listen} if a.listen else {}),
+                             **({"connect": a.connect} if a.connect else {})}
+        if a.orphan_timeout is not None:
+            fields["orphan_timeout_s"] = a.orphan_timeout
+        fields.setdefault("name", bus.host_name())
+        cfg = AgentConfig.model_validate(fields)
+    except (ConfigError, ValidationError, ValueError) as e:
+        return _fail(f"invalid agent config: {e}")
+    return Agent(cfg).run()
+
+
 def cmd_bus(a: argparse.Namespace) -> int:
     session, endpoints = bus.open_router(bus.BusConfig(listen=a.listen or [bus.DEFAULT_ENDPOINT]))
     print(f"sojourn bus listening on {', '.join(endpoints)}; Ctrl-C to stop", flush=True)
@@ -386,6 +407,16 @@ def build_parser() -> argparse.ArgumentParser:
     la.add_argument("--for", dest="for_s", type=float, metavar="SECONDS", help="stop after this long")
     la.add_argument("--check", action="store_true", help="validate the file and exit")
     la.set_defaults(func=cmd_launch)
+
+    ag = sub.add_parser("agent", help="run plugins on this computer for launchers on others (docs/deployment.md)")
+    ag.add_argument("--name", help=f"this computer's name in launch files (default ${bus.ENV_HOST} or the hostname)")
+    ag.add_argument("--listen", action="append", metavar="ENDPOINT",
+                    help=f"endpoint to listen on, repeatable (default {bus.DEFAULT_ENDPOINT}: this computer only)")
+    ag.add_argument("--connect", action="append", metavar="ENDPOINT", help="router to join (a launcher, another agent)")
+    ag.add_argument("--config", metavar="FILE", help="YAML: name, bus (listen, connect, tls, access_control), orphan_timeout_s")
+    ag.add_argument("--orphan-timeout", type=float, metavar="SECONDS",
+                    help="stop a run's plugins when its launcher has been unreachable this long (default 30)")
+    ag.set_defaults(func=cmd_agent)
 
     b = sub.add_parser("bus", help="run a bus (Zenoh router) alone, for `sojourn run`")
     b.add_argument("--listen", action="append", metavar="ENDPOINT")

@@ -3,6 +3,8 @@
     name: demo
     namespace: demo                 # every key of the run lives under it
     bus: {listen: [tcp/127.0.0.1:7447]}
+    hosts:                          # other computers, each running `sojourn agent --name NAME`
+      mast: {connect: [tcp/10.0.0.2:7447]}
     clock: wall                     # or sim: follow the `clock` key
     args: {rate: 10}                # defaults for ${rate}; `sojourn launch --arg rate=5`
     include:
@@ -14,6 +16,7 @@
         params: {rate_hz: "${rate}"}
         remap: {scan: lidar/scan}   # input/output name -> key
         env: {OMP_NUM_THREADS: "1"}
+        host: mast                  # run it on that computer (default: where the launcher runs)
         respawn: false
         required: false
 
@@ -54,6 +57,8 @@ class PluginSpec(BaseModel):
     required: bool = Field(False, description="when it exits, the whole run ends")
     clock: Literal["wall", "sim"] | None = Field(None, description="this plugin's clock, if not the run's "
                                                  "(a simulator that is the source of sim time runs on wall time)")
+    host: str | None = Field(None, description="a computer of `hosts:` whose agent runs this plugin "
+                             "(default: the launcher's computer, no agent needed)")
 
     @field_validator("name")
     @classmethod
@@ -64,6 +69,15 @@ class PluginSpec(BaseModel):
     @classmethod
     def _env_strings(cls, v: Any) -> Any:
         return {k: str(x) for k, x in v.items()} if isinstance(v, dict) else v
+
+
+class HostSpec(BaseModel):
+    """A computer of the rover that runs `sojourn agent --name NAME` (see docs/deployment.md)."""
+
+    model_config = ConfigDict(extra="forbid")
+    connect: list[str] = Field(default_factory=list, description="endpoints of its agent the launcher connects to; "
+                               "empty when the agent connects to the launcher instead")
+    timeout_s: float = Field(10.0, gt=0, description="how long the launcher waits for the agent to answer at start")
 
 
 class IncludeSpec(BaseModel):
@@ -77,6 +91,7 @@ class LaunchFile(BaseModel):
     name: str = Field("launch", description="name of the run, shown in logs and the summary")
     namespace: str = Field(DEFAULT_NAMESPACE, description="prefix of every key of the run")
     bus: BusConfig = Field(default_factory=BusConfig)
+    hosts: dict[str, HostSpec] = Field(default_factory=dict, description="other computers, by name, each with an agent")
     clock: Literal["wall", "sim"] = Field("wall", description="wall time, or sim time from the `clock` key")
     args: dict[str, Any] = Field(default_factory=dict, description="defaults of ${name} substitutions")
     include: list[IncludeSpec] = Field(default_factory=list)
@@ -90,6 +105,13 @@ class LaunchFile(BaseModel):
     def _namespace(cls, v: str) -> str:
         for part in v.split("/"):
             check_name(part, "namespace")
+        return v
+
+    @field_validator("hosts")
+    @classmethod
+    def _host_names(cls, v: dict[str, HostSpec]) -> dict[str, HostSpec]:
+        for name in v:
+            check_name(name, "host name")
         return v
 
 
@@ -153,6 +175,7 @@ def load_launch(path: str | Path, args: dict[str, Any] | None = None, overrides:
             raise LaunchError(f"--set {text}: expected PLUGIN.PARAM=VALUE with PLUGIN one of "
                               f"{', '.join(p.name for p in spec.plugins)}")
         apply_assignments(target.params, [rest])
+    _check_hosts(spec, where)
     if check_params:
         _check_params(spec, where)
     return Launch(spec=spec, path=path, sources=sources)
@@ -186,11 +209,22 @@ def _load_tree(path: Path, args: dict[str, Any], where: Positions, stack: tuple[
             if p.name in sources:
                 raise LaunchError(f"{child_sources[p.name]}: plugin name {p.name!r} is already used at {sources[p.name]}")
         spec.plugins.extend(child.plugins)
+        for name, host in child.hosts.items():
+            spec.hosts.setdefault(name, host)
         sources.update(child_sources)
     names = [p.name for p in spec.plugins]
     for name in {n for n in names if names.count(n) > 1}:
         raise LaunchError(where.error(("plugins", names.index(name), "name"), f"plugin name {name!r} is used twice"))
     return spec, sources
+
+
+def _check_hosts(spec: LaunchFile, where: Positions) -> None:
+    declared = ", ".join(sorted(spec.hosts)) or "none declared"
+    problems = [where.error(("plugins", i, "host"), f"unknown host {p.host!r}; hosts: {declared} "
+                            f"(declare it under `hosts:`, e.g. hosts: {{{p.host}: {{connect: [tcp/ADDRESS:7447]}}}})")
+                for i, p in enumerate(spec.plugins) if p.host is not None and p.host not in spec.hosts]
+    if problems:
+        raise LaunchError("\n".join(problems))
 
 
 def _check_params(spec: LaunchFile, where: Positions) -> None:

@@ -14,7 +14,6 @@ import logging
 import os
 import queue
 import signal
-import socket
 import sys
 import threading
 import time
@@ -276,7 +275,7 @@ class NodeRuntime:
                             for k, n in b.published.items() if n})
         return {
             "name": self.name, "plugin": self.plugin_id, "namespace": self.namespace,
-            "host": socket.gethostname(), "pid": os.getpid(), "started_ns": self.started_ns,
+            "host": bus.host_name(), "pid": os.getpid(), "started_ns": self.started_ns,
             "clock": self.clock.source,
             "inputs": {s.name: s.stats() for s in self._subs},
             "outputs": outputs,
