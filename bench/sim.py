@@ -1,10 +1,14 @@
 """Simulator benchmark: physics real-time factor at 1 ms steps (flat ground, the default rock field,
-ODE and Bullet contacts) and the wheel odometry's drift over a figure-eight drive, with exact
-encoders (DART's contact alone) and with the Mars drift model.
+ODE and Bullet contacts), the wheel odometry's drift over a figure-eight drive, with exact
+encoders (DART's contact alone) and with the Mars drift model, and the wall time to record the
+whole figure-eight in lockstep with every sensor (launch/record_figure8.yaml, real processes),
+with what that recording holds: samples per sensor against the schedule, and the drift of the
+wheel odometry through the bus.
 
-    .venv/bin/python bench/sim.py                 # about 2 min on an idle machine
-    .venv/bin/python bench/sim.py --speed 0.05    # the thesis's speed: 4x the sim time, ~20 min
+    .venv/bin/python bench/sim.py                 # about 10 min on an idle machine
+    .venv/bin/python bench/sim.py --speed 0.05    # the thesis's speed: 4x the sim time
     .venv/bin/python bench/sim.py --quick         # smoke run
+    .venv/bin/python bench/sim.py --only-recording RUN.mcap   # the recording's figures only
 
 The drive is in process (RoverPhysics, no bus): the figure-eight of the default world (loops of
 radius 4 m round (±7, 0), straights crossing at the origin, ~58 m), followed by pure pursuit on the
@@ -128,12 +132,87 @@ def sensor_costs(repeat: int) -> dict[str, float]:
     return {"lidar 1000 beams ms/scan": 1000 * float(np.median(times)), **camera_bench(repeat)}
 
 
+SENSOR_KEYS = {"lidar (scan)": ("scan", 10.0), "depth camera (camera_info)": ("camera_info", None),
+               "stereo left (camera_info)": ("left/camera_info", None)}
+
+
+def record_lockstep(out: str, speed: float, camera_hz: float, wall_limit_s: float | None = None) -> float:
+    """Record the figure-eight in lockstep with every sensor, as fast as it goes; wall seconds."""
+    import subprocess
+    cmd = [sys.executable, "-m", "sojourn.core.cli", "launch", str(Path(__file__).resolve().parents[1] /
+                                                                 "launch/record_figure8.yaml"),
+           "--arg", "rtf=0", "--arg", "lockstep=true", "--arg", f"speed={speed}",
+           "--arg", f"max_turn={speed}", "--arg", f"camera_hz={camera_hz:g}", "--arg", f"out={out}"]
+    if wall_limit_s:
+        cmd += ["--for", str(wall_limit_s)]
+    t = time.perf_counter()
+    subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t
+
+
+def recording_figures(path: str, camera_hz: float) -> dict:
+    """Sim duration, per-sensor samples (count, expected from the schedule, how many off it) and the
+    wheel odometry's error against the ground truth (mean over its samples and final), from a recording."""
+    from sojourn.core.recording import read_messages
+    from sojourn.core.transforms import RigidTransform
+
+    stamps: dict[str, list[int]] = {k: [] for k in SENSOR_KEYS}
+    tracks: dict[str, tuple[list[int], list[tuple[float, float, float]]]] = {"ground_truth": ([], []), "odom": ([], [])}
+    end = 0
+    by_key = {f"rover/{key}": name for name, (key, _) in SENSOR_KEYS.items()}
+    topics = [*by_key, "rover/clock", "rover/ground_truth", "rover/odom"]
+    for key, _type, _t, msg in read_messages(path, topics):
+        if key == "rover/clock":
+            end = max(end, msg.clock)
+        elif key in by_key:
+            stamps[by_key[key]].append(msg.header.stamp)
+        else:
+            p = msg.pose.pose
+            track = tracks[key.rsplit("/", 1)[1]]
+            track[0].append(msg.header.stamp)
+            track[1].append((p.position.x, p.position.y, p.orientation.yaw()))
+    sensors = {}
+    for name, (_, hz) in SENSOR_KEYS.items():
+        period = round(1e9 / (hz or camera_hz))
+        got = np.array(sorted(stamps[name]), dtype=np.int64)
+        sensors[name] = dict(count=len(got), expected=end // period, off_schedule=int(np.sum(got % period != 0)),
+                             duplicates=int(len(got) - len(np.unique(got))))
+    (t_gt, gt), (t_od, od) = ((np.array(t), np.array(p).reshape(-1, 3)) for t, p in tracks.values())
+    # The odom frame starts where the rover does: put the odometry in the world through the
+    # ground truth at its first sample, as plugins/mars_world/plot.py draws it.
+    start = RigidTransform.from_pose2d(*gt[min(np.searchsorted(t_gt, t_od[0]), len(gt) - 1)])
+    od_xy = start.apply(np.column_stack([od[:, :2], np.zeros(len(od))]))[:, :2]
+    err = np.hypot(*(np.column_stack([np.interp(t_od, t_gt, gt[:, k]) for k in (0, 1)]) - od_xy).T)
+    return dict(sim_s=end / 1e9, sensors=sensors, distance=float(np.sum(np.hypot(*np.diff(gt[:, :2], axis=0).T))),
+                mean=float(err.mean()), final=float(err[-1]))
+
+
+def print_recording(path: str, camera_hz: float, wall_s: float | None) -> None:
+    r = recording_figures(path, camera_hz)
+    wall = f"{wall_s:.0f} s wall" if wall_s else "wall time not measured here"
+    print(f"  {path}: {r['sim_s']:.1f} s of sim time, {wall}"
+          + (f" (real-time factor {r['sim_s'] / wall_s:.2f})" if wall_s else ""))
+    print(f"{'sensor':<30}{'samples':>9}{'expected':>10}{'off schedule':>14}{'duplicates':>12}")
+    for name, c in r["sensors"].items():
+        print(f"{name:<30}{c['count']:>9}{c['expected']:>10}{c['off_schedule']:>14}{c['duplicates']:>12}")
+    print(f"wheel odometry through the bus: {r['distance']:.2f} m driven, error mean {r['mean']:.2f} m, "
+          f"final {r['final']:.2f} m ({100 * r['final'] / r['distance']:.1f} % of the distance); thesis: 4.04 m mean",
+          flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speed", type=float, default=0.2, help="drive speed, m/s (thesis: 0.05)")
     ap.add_argument("--quick", action="store_true", help="short runs: a smoke test, not a measurement")
     ap.add_argument("--seconds", type=float, default=5.0, help="sim seconds per real-time-factor run")
+    ap.add_argument("--camera-hz", type=float, default=2.0, help="depth and stereo rate of the lockstep recording")
+    ap.add_argument("--out", default="runs/bench/figure8_lockstep.mcap", help="where the lockstep recording goes")
+    ap.add_argument("--only-recording", metavar="MCAP", help="print only the figures of this recording (made "
+                    "with --camera-hz); records nothing")
     a = ap.parse_args()
+    if a.only_recording:
+        print_recording(a.only_recording, a.camera_hz, None)
+        return
     seconds = 1.0 if a.quick else a.seconds
     print(f"physics real-time factor, 1 ms steps, driving at 0.13 m/s ({seconds:g} sim s each)")
     print(f"{'ground':<22}{'detector':<10}{'real-time factor':>18}")
@@ -157,6 +236,10 @@ def main() -> None:
         print(f"{label:<34}{r['distance']:>9.2f}{r['odometer']:>11.2f}{r['mean']:>11.2f}{r['final']:>12.2f}"
               f"{100 * r['final'] / r['distance']:>10.1f}%{time.perf_counter() - t:>8.0f}"
               f"{'' if r['completed'] else '  NOT COMPLETED'}", flush=True)
+    print(f"\nrecording the figure-eight in lockstep with every sensor (launch/record_figure8.yaml, rtf 0, "
+          f"{a.speed:g} m/s, cameras at {a.camera_hz:g} Hz{', 30 s of wall time only (--quick)' if a.quick else ''})")
+    wall = record_lockstep(a.out, a.speed, a.camera_hz, 30 if a.quick else None)
+    print_recording(a.out, a.camera_hz, wall)
 
 
 if __name__ == "__main__":

@@ -97,7 +97,11 @@ class SampleSchedule:
                 schedule_key(self.plugin.namespace, self.plugin.name, self.period_ns, self.phase_ns))
         if due <= self.last:
             return
-        self.missed += (due - self.last) // self.period_ns - 1
+        missed = (due - self.last) // self.period_ns - 1
+        if missed and not self.missed:
+            self.plugin.log.warning("the clock ran ahead of this node's samples: skipped %d up to t=%.3f s "
+                                    "(said once; a simulator in lockstep waits for them)", missed, due / 1e9)
+        self.missed += missed
         self._take(due)
         self._ack.put(_ACK.pack(due))
 
