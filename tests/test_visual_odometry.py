@@ -215,18 +215,19 @@ def test_plugin_turns_published_stereo_pairs_into_odometry(world, tmp_path, name
         pubs = {k: session.declare_publisher(f"{namespace}/{k}") for k in
                 ("left/image_raw", "right/image_raw", "left/camera_info", "right/camera_info")}
         t0 = time.time_ns()
-        for i, pair in enumerate(pairs):
-            stamp = t0 + int(i * 1e9 / HZ)
+        stamps = [t0 + int(i * 1e9 / HZ) for i in range(len(pairs))]
+        for i, (pair, stamp) in enumerate(zip(pairs, stamps)):
             infos = renderer.camera_infos(stamp)
+            for side in ("right", "left"):   # either half may come first, and before its camera_info
+                pubs[f"{side}/image_raw"].put(codec.encode(Image.from_array(pair[side], "mono8", infos[side].header)))
+            time.sleep(0.02)
             for side in ("left", "right"):
                 pubs[f"{side}/camera_info"].put(codec.encode(infos[side]))
-            time.sleep(0.05)
-            for side in ("right", "left"):   # either half may come first
-                pubs[f"{side}/image_raw"].put(codec.encode(Image.from_array(pair[side], "mono8", infos[side].header)))
             if i == 0:
                 wait_for(lambda: len(odom) >= 1, timeout=10, what="the first odometry")
             time.sleep(0.15)
         wait_for(lambda: len(odom) >= len(pairs), timeout=10, what="odometry of every pair")
+        assert [o.header.stamp for o in odom.items] == stamps   # the first pair too, though it came first
         last = odom.items[-1]
         assert last.header.frame_id == "visual_odom" and last.child_frame_id == "base_link"
         truth = poses[0].inverse() @ poses[-1]

@@ -67,6 +67,7 @@ class VisualOdometry(Plugin):
     def on_start(self) -> None:
         self.pending: dict[str, dict[int, Image]] = {"left": {}, "right": {}}
         self.infos: dict[str, CameraInfo] = {}
+        self.deferred: tuple[Image, Image] | None = None   # the pair that came before its camera_info
         self.odometry: StereoOdometry | None = None
         self.base_from_cam: RigidTransform | None = None
         self.last: tuple[int, RigidTransform, np.ndarray] | None = None   # stamp, base pose, covariance
@@ -90,10 +91,19 @@ class VisualOdometry(Plugin):
 
     # -- inputs ---------------------------------------------------------------------------------
     def on_left_info(self, msg: CameraInfo) -> None:
-        self.infos["left"] = msg
+        self.info_arrived("left", msg)
 
     def on_right_info(self, msg: CameraInfo) -> None:
-        self.infos["right"] = msg
+        self.info_arrived("right", msg)
+
+    def info_arrived(self, side: str, msg: CameraInfo) -> None:
+        self.infos[side] = msg
+        # The camera publishes each image before its camera_info: the very first pair is complete
+        # before the rig is known, and would be lost (and with it where the odometry starts).
+        if self.deferred is not None and len(self.infos) == 2:
+            left, right = self.deferred
+            self.deferred = None
+            self.pair(left, right)
 
     def on_left_image(self, msg: Image) -> None:
         self.arrived("left", msg)
@@ -112,8 +122,9 @@ class VisualOdometry(Plugin):
                 del waiting[min(waiting)]
             return
         partner = self.pending[other].pop(match)
-        for s in [s for s in self.pending[other] if s < match]:   # older halves cannot pair any more
-            del self.pending[other][s]
+        for waiting in self.pending.values():       # older halves cannot pair any more
+            for s in [s for s in waiting if s < match]:
+                del waiting[s]
         left, right = (msg, partner) if side == "left" else (partner, msg)
         self.pair(left, right)
 
@@ -123,7 +134,7 @@ class VisualOdometry(Plugin):
         if stamp <= self.last_stamp:
             self.say("stale", "dropping a stereo pair stamped %d, not after the last one (%d)", stamp, self.last_stamp)
             return
-        if not self.ready(left):
+        if not self.ready(left, right):
             return
         images = self.grey(left), self.grey(right)
         if images[0] is None or images[1] is None:
@@ -148,12 +159,13 @@ class VisualOdometry(Plugin):
                      result.reason, self.rejected, self.frames)
         self.send(stamp, result)
 
-    def ready(self, left: Image) -> bool:
+    def ready(self, left: Image, right: Image) -> bool:
         """Whether the rig and the camera's mount are known (learnt on the first pair that has them)."""
         p = self.params
         if self.odometry is None:
             if len(self.infos) < 2:
                 self.say("infos", "waiting for left and right camera_info before the first pair", level="info")
+                self.deferred = (left, right)
                 return False
             try:
                 self.odometry = StereoOdometry(StereoRig.from_infos(self.infos["left"], self.infos["right"]), p.vo)
@@ -163,6 +175,10 @@ class VisualOdometry(Plugin):
             self.log.info("stereo rig %d×%d, fx %.1f px, baseline %.1f mm", self.odometry.rig.width,
                           self.odometry.rig.height, self.odometry.rig.fx, 1000 * self.odometry.rig.baseline_m)
         if self.base_from_cam is None:
+            if not left.header.frame_id:
+                self.say("frame", "dropping pairs whose left image has no header.frame_id: the camera's "
+                         "mount on TF cannot be looked up")
+                return False
             try:
                 self.base_from_cam = self.tf.lookup(p.base_frame, left.header.frame_id, timeout_s=p.tf_timeout_s)
             except TransformError as e:

@@ -9,7 +9,7 @@ jump) is rejected: the pose coasts on the last good velocity and the covariance 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -39,7 +39,6 @@ class FrameResult:
     keyframe: bool = False      # a new keyframe was taken at this frame
     inliers: int = 0
     reason: str = ""            # why a frame was rejected
-    timings: dict = field(default_factory=dict)
 
 
 def rotation_angle(t: np.ndarray) -> float:
