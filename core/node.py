@@ -93,9 +93,10 @@ class _Subscription:
 
 
 class _Output:
-    def __init__(self, rt: "NodeRuntime", key: str, msg_type: type[Message]):
+    def __init__(self, rt: "NodeRuntime", key: str, msg_type: type[Message], block: bool = False):
         self.key, self.type = key, msg_type
-        self.pub = rt.session.declare_publisher(key)
+        self.pub = rt.session.declare_publisher(
+            key, congestion_control=zenoh.CongestionControl.BLOCK if block else None)
         self.published = 0
 
     def put(self, msg: Message) -> None:
@@ -211,7 +212,7 @@ class NodeRuntime:
         for port, spec in {**cls.inputs, **cls.outputs}.items():
             self.keys[port] = self.resolve(port, spec.key)
         for port, spec in cls.outputs.items():
-            self._outputs[port] = _Output(self, self.keys[port], spec.type)
+            self._outputs[port] = _Output(self, self.keys[port], spec.type, spec.block)
         self._log_pub = self.session.declare_publisher(bus.resolve_key(self.namespace, LOG_KEY))
         self.log.addHandler(_BusLogHandler(self))
         if self.clock.is_sim:

@@ -58,8 +58,13 @@ class Input:
 
 @dataclass(frozen=True)
 class Output:
+    """A typed output. ``block``: when the link to a subscriber is congested, wait instead of
+    dropping the message (Zenoh's default): for outputs of which every message counts, such as a
+    sensor's samples in a lockstep recording, at the price of stalling the publisher meanwhile."""
+
     type: type[Message]
     key: str | None = None
+    block: bool = False
 
 
 class Plugin:

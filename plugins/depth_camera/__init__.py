@@ -159,7 +159,9 @@ class DepthCamera(RayCastSensor):
                 raise ValueError(f"range_min {self.range_min} is not below range_max {self.range_max}")
             return self
 
-    outputs = {"points": Output(PointCloud), "depth": Output(Image), "camera_info": Output(CameraInfo)}
+    # Every sample counts (see RayCastSensor): block rather than drop on a congested link.
+    outputs = {"points": Output(PointCloud, block=True), "depth": Output(Image, block=True),
+               "camera_info": Output(CameraInfo, block=True)}
 
     samples_are = "frames"
 

@@ -52,7 +52,7 @@ class Lidar(RayCastSensor):
         frame_id: str = "lidar_link"
         tf_timeout_s: float = Field(0.05, ge=0, description="wall time to wait for the pose at a sample's stamp")
 
-    outputs = {"scan": Output(LaserScan)}
+    outputs = {"scan": Output(LaserScan, block=True)}   # every sample counts: see RayCastSensor
     samples_are = "scans"
 
     def setup(self, scene) -> list[tuple[str, str, RigidTransform]]:

@@ -5,6 +5,8 @@ so a simulator in lockstep waits for each sample.
 
 A sensor subclasses :class:`RayCastSensor`; its ``Params`` have ``world``, ``rate_hz``,
 ``world_frame``, ``base_frame`` and ``tf_timeout_s``, and it implements ``setup`` and ``sample_at``.
+Its outputs should be ``Output(..., block=True)``: Zenoh drops a message on a congested link by
+default, which lost about one camera frame in 600 from a lockstep recording of the figure-eight.
 """
 
 from __future__ import annotations

@@ -162,10 +162,11 @@ class StereoCamera(RayCastSensor):
         right_frame: str = "stereo_right_optical_frame"
         tf_timeout_s: float = Field(0.05, ge=0, description="wall time to wait for the pose at a sample's stamp")
 
-    outputs = {"left_image": Output(Image, key="left/image_raw"),
-               "right_image": Output(Image, key="right/image_raw"),
-               "left_info": Output(CameraInfo, key="left/camera_info"),
-               "right_info": Output(CameraInfo, key="right/camera_info")}
+    # Every sample counts (see RayCastSensor): block rather than drop on a congested link.
+    outputs = {"left_image": Output(Image, key="left/image_raw", block=True),
+               "right_image": Output(Image, key="right/image_raw", block=True),
+               "left_info": Output(CameraInfo, key="left/camera_info", block=True),
+               "right_info": Output(CameraInfo, key="right/camera_info", block=True)}
 
     samples_are = "images"
 
