@@ -77,8 +77,27 @@ class BusConfig(BaseModel):
         if self.tls is not None:
             entries.update(self.tls.zenoh_entries())
         if self.access_control is not None:
-            entries["access_control"] = {"enabled": True, **self.access_control}
+            entries["access_control"] = with_internal_keys({"enabled": True, **self.access_control})
         return {**entries, **self.zenoh}
+
+
+# sojourn's own keys use @-chunks (node info and tokens, TF statics, ...), which a Zenoh `**` never
+# matches; so that a rule on `**` or `rover/**` means what it says, it also gets these below it.
+INTERNAL_CHUNKS = ["@node/**", "@launcher", "@tf/**", "@tf_static/**", "@lockstep/**"]
+
+
+def with_internal_keys(acl: dict[str, Any]) -> dict[str, Any]:
+    """An `access_control` section whose rules on ``P/**`` also cover sojourn's internal keys under P."""
+    rules = []
+    for rule in acl.get("rules", []):
+        keys = list(rule.get("key_exprs", []))
+        for k in list(keys):
+            if k == "**" or k.endswith("/**"):
+                keys += [f"{k}/{chunk}" for chunk in INTERNAL_CHUNKS]
+                if k == "**":
+                    keys.append(f"{AGENT_ROOT}/**")
+        rules.append({**rule, "key_exprs": list(dict.fromkeys(keys))} if isinstance(rule, dict) else rule)
+    return {**acl, "rules": rules} if "rules" in acl else acl
 
 
 def zenoh_config(mode: str, listen: list[str], connect: list[str], extra: dict[str, Any] | None = None,
