@@ -1,5 +1,6 @@
-"""Stereo visual odometry (thesis §4.3's /stereo/odom): the rover's motion from the rectified grey
-pair of the stereo camera, with OpenCV.
+"""Stereo visual odometry (thesis §3.2; its /stereo/odom of §6.6): the rover's motion from the
+rectified grey pair of the stereo camera, with OpenCV, in the five parts the thesis lists after
+RTAB-Map: feature detection, optical flow, motion estimation, pose update, keyframe update.
 
 Per pair (``StereoOdometry.process_frame`` in odometry.py): Shi–Tomasi corners bucketed into a grid
 (features.py) get depths from their left→right match on the same row (stereo.py) when a keyframe
