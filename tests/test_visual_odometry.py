@@ -215,6 +215,17 @@ def test_plugin_turns_published_stereo_pairs_into_odometry(world, tmp_path, name
         pubs = {k: session.declare_publisher(f"{namespace}/{k}") for k in
                 ("left/image_raw", "right/image_raw", "left/camera_info", "right/camera_info")}
         t0 = time.time_ns()
+        # Pairs the odometry cannot use, which it must drop without falling over: depth-like
+        # float images, and images of a size that is not the camera_info's.
+        for stamp, image, encoding in ((t0 - 2_000_000_000, np.ones((400, 424), np.float32), "32FC1"),
+                                       (t0 - 1_000_000_000, np.zeros((40, 42), np.uint8), "mono8")):
+            infos = renderer.camera_infos(stamp)
+            for side in ("left", "right"):
+                pubs[f"{side}/image_raw"].put(codec.encode(Image.from_array(image, encoding, infos[side].header)))
+            time.sleep(0.02)
+            for side in ("left", "right"):
+                pubs[f"{side}/camera_info"].put(codec.encode(infos[side]))
+            time.sleep(0.1)
         stamps = [t0 + int(i * 1e9 / HZ) for i in range(len(pairs))]
         for i, (pair, stamp) in enumerate(zip(pairs, stamps)):
             infos = renderer.camera_infos(stamp)
@@ -244,3 +255,4 @@ def test_plugin_turns_published_stereo_pairs_into_odometry(world, tmp_path, name
             session.close()
         out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
     assert "Traceback" not in out, out
+    assert "dropping 32FC1 images" in out and "the camera_info says 424×400" in out, out
