@@ -51,8 +51,6 @@ class MotionConfig(_Section):
     ransac_threshold_px: float = Field(1.5, gt=0, description="reprojection error of a RANSAC inlier")
     ransac_iterations: int = Field(100, ge=10, description="RANSAC iterations")
     ransac_confidence: float = Field(0.999, gt=0, lt=1, description="RANSAC stops once this sure of its best set")
-    ransac_seed: int = Field(0, description="seed of OpenCV's RNG before each RANSAC: a frame's result depends on "
-                             "its input alone")
     min_inliers: int = Field(25, ge=6, description="fewer inliers: the frame is rejected and the pose carried "
                              "on by the last good motion")
     min_texture_std: float = Field(4.0, ge=0, description="grey-level standard deviation below which a frame is "

@@ -46,7 +46,7 @@ def estimate_motion(points: np.ndarray, pixels: np.ndarray, rig: StereoRig, gues
         return None
     obj, img = np.ascontiguousarray(points, np.float64), np.ascontiguousarray(pixels, np.float64)
     rvec, tvec = to_vectors(guess)
-    cv2.setRNGSeed(cfg.ransac_seed)
+    # OpenCV's RANSAC draws from its own fixed-seed generator: a frame's result depends on its input alone.
     ok, rvec, tvec, idx = cv2.solvePnPRansac(
         obj, img, rig.k, None, rvec.reshape(3, 1), tvec.reshape(3, 1), useExtrinsicGuess=True,
         iterationsCount=cfg.ransac_iterations, reprojectionError=cfg.ransac_threshold_px,
