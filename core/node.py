@@ -174,6 +174,12 @@ class NodeRuntime:
         self._stop.set()
         self._ready.put(_WAKE)
 
+    def fail(self, reason: str) -> None:
+        """End the node with exit status 1 after logging why (for errors it cannot go on after)."""
+        self.log.error("%s", reason)
+        self._failed = True
+        self.request_stop()
+
     # -- life --------------------------------------------------------------------------------
     def run(self, install_signals: bool = True) -> int:
         if install_signals:
@@ -205,7 +211,7 @@ class NodeRuntime:
                     self.log.exception("on_stop of %s failed", self.name)
                     status = status or 1
             self._close()
-        return status
+        return status or (1 if getattr(self, "_failed", False) else 0)
 
     def _declare(self) -> None:
         cls = self.plugin_cls

@@ -4,6 +4,7 @@ real `sojourn` processes."""
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -143,3 +144,37 @@ def joined(port: int, namespace: str, *nodes: str) -> zenoh.Session:
 
 def alive_nodes(session, ns) -> set[str]:
     return {str(r.ok.key_expr).rsplit("/", 1)[1] for r in session.liveliness().get(f"{ns}/@node/*", timeout=1.0) if r.ok}
+
+
+class Lines:
+    """Reads a process's output on a thread and keeps each line with its arrival time (for
+    tests that time what a launcher or agent reports)."""
+
+    def __init__(self, proc: subprocess.Popen):
+        self.proc, self.lines, self.lock = proc, [], threading.Lock()
+        self.thread = threading.Thread(target=self._read, daemon=True)
+        self.thread.start()
+
+    def _read(self) -> None:
+        for line in iter(self.proc.stdout.readline, ""):
+            with self.lock:
+                self.lines.append((time.monotonic(), line.rstrip("\n")))
+
+    def text(self) -> str:
+        with self.lock:
+            return "\n".join(line for _, line in self.lines)
+
+    def since(self, t: float, pattern: str) -> list[float]:
+        with self.lock:
+            return [ts for ts, line in self.lines if ts >= t and re.search(pattern, line)]
+
+    def stop(self, timeout: float = 20) -> str:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self.thread.join(timeout=5)
+        return self.text()

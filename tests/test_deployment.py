@@ -9,48 +9,14 @@ from __future__ import annotations
 
 import re
 import subprocess
-import threading
 import time
 import uuid
 
 import pytest
 
-from conftest import ENV, SOJOURN, Collector, alive_nodes, joined, run_file, sojourn, start, stop_launcher, wait_for, write_launch
+from conftest import ENV, SOJOURN, Collector, Lines, joined, run_file, sojourn, start, wait_for, write_launch
 from sojourn.core import bus
 from sojourn.schemas import LaserScan
-
-
-class Lines:
-    """Reads a process's output on a thread and keeps each line with its arrival time."""
-
-    def __init__(self, proc: subprocess.Popen):
-        self.proc, self.lines, self.lock = proc, [], threading.Lock()
-        self.thread = threading.Thread(target=self._read, daemon=True)
-        self.thread.start()
-
-    def _read(self) -> None:
-        for line in iter(self.proc.stdout.readline, ""):
-            with self.lock:
-                self.lines.append((time.monotonic(), line.rstrip("\n")))
-
-    def text(self) -> str:
-        with self.lock:
-            return "\n".join(line for _, line in self.lines)
-
-    def since(self, t: float, pattern: str) -> list[float]:
-        with self.lock:
-            return [ts for ts, line in self.lines if ts >= t and re.search(pattern, line)]
-
-    def stop(self, timeout: float = 20) -> str:
-        if self.proc.poll() is None:
-            self.proc.send_signal(2)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self.thread.join(timeout=5)
-        return self.text()
 
 
 def spawn(*cmd: str, netns: str | None = None) -> Lines:

@@ -10,7 +10,7 @@ from pydantic import BaseModel, Field
 from sojourn.core import bus, codec
 from sojourn.core.node import LOG_KEY
 from sojourn.core.plugin import Plugin
-from sojourn.core.recording import McapRecorder, StaticCatchUp
+from sojourn.core.recording import McapRecorder, RecordingError, StaticCatchUp
 from sojourn.schemas import Log
 
 
@@ -48,7 +48,10 @@ class Recorder(Plugin):
     def on_payload(self, payload: bytes, key: str, receive_ns: int) -> None:
         if key == self._log_key and self._is_own_log(payload):
             return  # our own log records would describe the recording inside itself
-        self.rec.write_payload(key, payload, receive_ns)
+        try:
+            self.rec.write_payload(key, payload, receive_ns)
+        except RecordingError as e:  # a full disk, say: the message says what the file still holds
+            self._rt.fail(str(e))
 
     def _is_own_log(self, payload: bytes) -> bool:
         try:
@@ -59,5 +62,8 @@ class Recorder(Plugin):
     def on_stop(self) -> None:
         rec = getattr(self, "rec", None)
         if rec is not None:
+            failed = rec._error is not None
             rec.close()
+            if failed:
+                return
             self.log.info("wrote %s: %d messages on %d keys", rec.path, rec.count, len(rec.counts))
