@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 import yaml
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError
 
 
 def parse_assignment(text: str) -> tuple[list[str], Any]:
@@ -50,3 +50,9 @@ def validate_params(model: type[BaseModel], values: dict[str, Any], where: str =
         return model.model_validate(values)
     except ValidationError as e:
         raise ValueError(format_validation_error(e, where)) from None
+
+
+class Settings(BaseModel):
+    """Base of nested settings models: an unknown key (a typo) is an error, as in Params."""
+
+    model_config = ConfigDict(extra="forbid")

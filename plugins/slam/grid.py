@@ -13,13 +13,15 @@ import math
 
 import cv2
 import numpy as np
-from pydantic import BaseModel, Field
+from pydantic import Field
+
+from sojourn.core.params import Settings
 
 #: Cells added on each side when a grid grows: amortises the copies of a growing map.
 _GROW_CELLS = 64
 
 
-class GridConfig(BaseModel):
+class GridConfig(Settings):
     resolution: float = Field(0.05, gt=0, description="cell size, m")
     hit_probability: float = Field(0.62, gt=0.5, lt=1, description="P(occupied) a cell moves towards per scan "
                                    "that ends a beam in it")

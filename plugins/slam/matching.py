@@ -23,7 +23,9 @@ import math
 
 import cv2
 import numpy as np
-from pydantic import BaseModel, Field
+from pydantic import Field
+
+from sojourn.core.params import Settings
 
 from sojourn.plugins.slam.grid import ProbabilityGrid
 
@@ -82,13 +84,13 @@ class MatchField:
 
 # -- local: correlative search and refinement ---------------------------------------------------
 
-class LocalMatchConfig(BaseModel):
+class LocalMatchConfig(Settings):
     linear_window: float = Field(0.15, ge=0, description="correlative search: ± m around the prior in x and y "
                                  "(0 skips the search: refinement only)")
     angular_window: float = Field(math.radians(8), ge=0, description="correlative search: ± rad around the prior")
     angular_step: float = Field(math.radians(0.5), gt=0, description="correlative search: rad between angles")
     search_points: int = Field(300, ge=10, description="correlative search: at most this many of the scan's points")
-    prior_distance_weight: float = Field(0.5, ge=0, description="correlative search: score lost per m away from "
+    prior_distance_weight: float = Field(0.1, ge=0, description="correlative search: score lost per m away from "
                                          "the prior, so a flat field keeps the prior")
     blur_sigma: float = Field(1.0, ge=0, description="Gaussian blur of the grid for refinement, in cells: widens "
                               "the basin of the Gauss–Newton refinement")
@@ -198,6 +200,30 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+def response_spread(field: MatchField, points: np.ndarray, pose: np.ndarray, radius: float,
+                    keep: float = 0.9) -> float:
+    """How far, in m, the score stays near its peak around ``pose``: the largest standard deviation
+    of the translations (within ± ``radius``, at ``pose``'s angle) that score at least ``keep`` × the
+    best, weighted by score. A distinct match gives about a cell; a scan that slides along a
+    corridor or a wall gives a good fraction of the radius (the response covariance of Olson
+    2009 and Karto's loop_match_maximum_variance, as one number)."""
+    steps = int(round(radius / field.res))
+    offsets = np.arange(-steps, steps + 1)
+    dr, dc = (g.ravel() for g in np.meshgrid(offsets, offsets, indexing="ij"))
+    cells = field.cells(transform(pose, points))
+    h, w = field.p.shape
+    r = np.clip(cells[None, :, 0] + dr[:, None], 0, h - 1)
+    c = np.clip(cells[None, :, 1] + dc[:, None], 0, w - 1)
+    scores = field.p[r, c].mean(axis=1)
+    near = scores >= keep * scores.max()
+    weights = scores[near]
+    xy = np.column_stack([dc[near], dr[near]]) * field.res
+    mean = weights @ xy / weights.sum()
+    d = xy - mean
+    cov = (weights[:, None] * d).T @ d / weights.sum()
+    return float(math.sqrt(max(np.linalg.eigvalsh(cov).max(), 0.0)))
+
+
 # -- global: branch and bound --------------------------------------------------------------------
 
 class BranchAndBound:
@@ -242,6 +268,10 @@ class BranchAndBound:
         if self.best is None:
             return None
         a, dr, dc = self.best
+        # An optimum on the window's edge is no optimum: the score still rises outside, where
+        # nothing was searched (typically a corridor the scan slides along).
+        if max(abs(dr), abs(dc)) >= w_cells or a in (0, len(angles) - 1):
+            return None
         pose = np.array([center[0] + dc * f.res, center[1] + dr * f.res, angles[a]])
         return pose, self.best_score
 

@@ -13,10 +13,12 @@ import math
 
 import gtsam
 import numpy as np
-from pydantic import BaseModel, Field
+from pydantic import Field
+
+from sojourn.core.params import Settings
 
 
-class PoseGraphConfig(BaseModel):
+class PoseGraphConfig(Settings):
     odometry_translation_sigma: float = Field(0.10, gt=0, description="σ of the odometry's distance, as a "
                                               "fraction of the distance between scans")
     odometry_rotation_sigma: float = Field(0.10, gt=0, description="σ of the odometry's heading change, as a "
@@ -109,6 +111,15 @@ class PoseGraph:
         self._pending = gtsam.NonlinearFactorGraph()
         self._pending_values = gtsam.Values()
         self.estimate = self.isam.calculateEstimate()
+
+    def marginal_covariance(self, i: int) -> np.ndarray:
+        """3×3 covariance of node i's (x, y, θ) in its own frame; zeros before the first node."""
+        if i < 0 or i >= self.size:
+            return np.zeros((3, 3))
+        try:
+            return np.asarray(self.isam.marginalCovariance(i))
+        except RuntimeError:
+            return np.zeros((3, 3))
 
     def pose(self, i: int) -> np.ndarray:
         return array(self.estimate.atPose2(i))

@@ -5,10 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import BaseModel, Field
+from pydantic import Field
+
+from sojourn.core.params import Settings
 
 
-class ScanConfig(BaseModel):
+class ScanConfig(Settings):
     max_range: float = Field(12.0, gt=0, description="returns beyond this are treated as no return, m")
     min_range: float = Field(0.15, ge=0, description="returns nearer than this are dropped (the rover itself), m")
     missing_ray_length: float = Field(5.0, ge=0, description="a beam with no return marks this much free space "

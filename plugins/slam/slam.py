@@ -18,16 +18,23 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydantic import BaseModel, Field
+from pydantic import Field
+
+from sojourn.core.params import Settings
 
 from sojourn.plugins.slam.grid import GridConfig, ProbabilityGrid
-from sojourn.plugins.slam.matching import LocalMatchConfig, correlative_search, refine, transform
+from sojourn.plugins.slam.loop_closure import Candidate, LoopClosureConfig, Verifier, correction
+from sojourn.plugins.slam.matching import LocalMatchConfig, correlative_search, refine, response_spread, transform
 from sojourn.plugins.slam.pose_graph import PoseGraph, PoseGraphConfig, between, compose
 from sojourn.plugins.slam.scan import Scan, ScanConfig, spread_subsample, voxel_filter
-from sojourn.plugins.slam.submaps import SubmapConfig, Submaps
+from sojourn.plugins.slam.submaps import SubmapConfig, Submaps, assemble
 
 
-class MotionFilterConfig(BaseModel):
+#: m between two scans' odometry beyond which the odometry is taken to have jumped (reset).
+_MAX_ODOMETRY_STEP = 5.0
+
+
+class MotionFilterConfig(Settings):
     """A scan is added when the rover has moved enough since the last one (as slam_toolbox's
     minimum_travel_distance/heading and Cartographer's motion filter)."""
     distance: float = Field(0.2, ge=0, description="m travelled")
@@ -35,25 +42,7 @@ class MotionFilterConfig(BaseModel):
     time: float = Field(10.0, gt=0, description="s elapsed, even standing still")
 
 
-class LoopClosureConfig(BaseModel):
-    threshold: float = Field(0.55, ge=0, le=1, description="minimum match score (mean occupancy probability under "
-                             "the scan's points, see matching.py; 0.1 none agree … 0.97 all on sure walls) of a "
-                             "closure (the thesis's LoopClosureThreshold, in this score's unit)")
-    search_radius: float = Field(3.0, gt=0, description="finished submaps that hold a scan within this distance "
-                                 "of the new scan's estimated pose are searched (the thesis's LoopClosureSearchRadius), m")
-    linear_window: float = Field(1.5, gt=0, description="± m around the estimate the search covers: the drift "
-                                 "a closure can correct")
-    angular_window: float = Field(math.radians(20), gt=0, description="± rad the search covers")
-    every: int = Field(2, ge=1, description="search on every n-th added scan (Cartographer's sampling ratio)")
-    min_node_gap: int = Field(0, ge=0, description="only submaps whose newest scan is this many scans older; "
-                              "0 means one submap's worth (scans_per_submap), so closures are revisits")
-    depth: int = Field(6, ge=1, le=10, description="branch-and-bound levels: the coarsest block is 2^(depth-1) cells")
-    min_points: int = Field(30, ge=3, description="scans with fewer points are not used to close loops")
-    max_error: float = Field(5.0, gt=0, description="a closure still this many σ off after solving is removed "
-                             "(the consistency check behind the robust loss)")
-
-
-class SlamConfig(BaseModel):
+class SlamConfig(Settings):
     scan: ScanConfig = Field(default_factory=ScanConfig)
     motion_filter: MotionFilterConfig = Field(default_factory=MotionFilterConfig)
     submaps: SubmapConfig = Field(default_factory=SubmapConfig)
@@ -90,6 +79,7 @@ class Stats:
     matched: int = 0
     loop_searches: int = 0
     loop_closures: int = 0
+    loops_ambiguous: int = 0
     loops_rejected: int = 0
     odometry_gaps: int = 0
     extra: dict = field(default_factory=dict)
@@ -102,24 +92,23 @@ class Slam2D:
         self.graph = PoseGraph(c.pose_graph)
         self.nodes: list[Node] = []
         self.stats = Stats()
-        self._last_odom: np.ndarray | None = None    # odometry at the last scan seen
+        self.verifier = Verifier(c.loop_closure)
 
     # -- the algorithm -------------------------------------------------------------------------
     def add_scan(self, stamp: int, scan: Scan, odom: np.ndarray | None) -> AddResult:
         """Take one scan (base frame) with the odometry pose at its stamp (None if there is none)."""
         c = self.config
         self.stats.scans_in += 1
-        if odom is not None and self._last_odom is not None and self.nodes and \
-                np.hypot(*(odom[:2] - self._last_odom[:2])) > 10.0:
-            odom = None                                 # a jump of the odometry is no prior either
-        self._last_odom = odom if odom is not None else self._last_odom
-        delta = self._odometry_delta(odom)
-        if self.nodes and not self._moved(stamp, delta):
+        delta = self._odometry_delta(odom)              # motion since the last node; None in a gap
+        if self.nodes and delta is not None and not self._moved(stamp, delta):
             return AddResult(False, self.pose_at(odom))
 
         hits = voxel_filter(scan.hits, c.scan.voxel_size)
-        prior = compose(self.nodes[-1].local, delta) if self.nodes else (odom if odom is not None else np.zeros(3))
-        local, cov, score = self._match_locally(hits, prior, gap=delta is None and bool(self.nodes))
+        if not self.nodes:
+            prior = odom if odom is not None else np.zeros(3)
+        else:
+            prior = compose(self.nodes[-1].local, delta) if delta is not None else self.nodes[-1].local
+        local, cov, score = self._match_locally(hits, prior, gap=bool(self.nodes) and delta is None)
 
         node = self._add_node(stamp, scan, hits, local, cov, odom, delta)
         self.submaps.insert(node, local, scan.hits, scan.misses, scan.origin)
@@ -133,12 +122,12 @@ class Slam2D:
         last = self.nodes[-1].odom
         if odom is None or last is None:
             return None
-        return between(last, odom)
+        delta = between(last, odom)
+        # An odometry that jumps (a restart, a reset) says nothing about the motion: treat as a gap.
+        return None if math.hypot(delta[0], delta[1]) > _MAX_ODOMETRY_STEP else delta
 
-    def _moved(self, stamp: int, delta: np.ndarray | None) -> bool:
+    def _moved(self, stamp: int, delta: np.ndarray) -> bool:
         m = self.config.motion_filter
-        if delta is None:
-            return True          # in an odometry gap, every scan: matching alone places the rover
         return (math.hypot(delta[0], delta[1]) >= m.distance or abs(delta[2]) >= m.angle
                 or (stamp - self.nodes[-1].stamp) * 1e-9 >= m.time)
 
@@ -152,7 +141,9 @@ class Slam2D:
         start, _ = (correlative_search(field, spread_subsample(hits, c.local.search_points), prior, c.local,
                                        scale=3.0 if gap else 1.0)
                     if c.local.linear_window > 0 else (prior, 0.0))
-        pose, cov = refine(field, hits, start, start if gap else prior, c.local)
+        # The refinement is pulled towards the search's result, not the odometry: the search has
+        # weighed the odometry already (as Cartographer does after its online correlative search).
+        pose, cov = refine(field, hits, start, start, c.local)
         score = field.score(transform(pose, hits))
         if score < c.min_local_score:
             return prior, None, score
@@ -188,37 +179,46 @@ class Slam2D:
         if node % lc.every or len(nd.loop_points) < lc.min_points:
             return 0
         gap = lc.min_node_gap or self.config.submaps.scans_per_submap
-        here = self.graph.pose(node)
         poses = self.graph.poses()
-        found = 0
+        accepted = []
         for submap in self.submaps.all:
             if not submap.finished or node - submap.nodes[-1] < gap:
                 continue
-            near = np.hypot(*(poses[submap.nodes, :2] - here[:2]).T).min()
-            if near > lc.search_radius:
+            if np.hypot(*(poses[submap.nodes, :2] - poses[node, :2]).T).min() > lc.search_radius:
                 continue
-            found += self._close_loop(node, submap, here, poses[submap.origin_node])
-        if found:
+            candidate = self._match_submap(node, submap, poses)
+            if candidate is not None:
+                accepted += self.verifier.offer(candidate)
+        for c in accepted:
+            self.graph.add_loop(c.submap_node, c.node, c.relative, c.covariance)
+            self.stats.extra.setdefault("loop_scores", []).append(round(c.score, 3))
+        if accepted:
             self._solve_loops()
-        return found
+        self.stats.loop_closures += len(accepted)
+        return len(accepted)
 
-    def _close_loop(self, node: int, submap, here: np.ndarray, origin_global: np.ndarray) -> int:
+    def _match_submap(self, node: int, submap, poses: np.ndarray) -> Candidate | None:
+        """Branch and bound over the window around the scan's estimate in the submap, then
+        refinement: a candidate closure, or None if nothing scores above the threshold."""
         c, lc = self.config, self.config.loop_closure
+        here, origin = poses[node], poses[submap.origin_node]
         # The submap's grid is in the local frame: the scan's estimated pose in that frame.
-        to_local = compose(submap.origin_local, between(origin_global, here))
+        guess = compose(submap.origin_local, between(origin, here))
         self.stats.loop_searches += 1
         bnb = submap.branch_and_bound(c.local.blur_sigma, lc.depth)
-        found = bnb.search(self.nodes[node].loop_points, to_local, lc.linear_window, lc.angular_window, lc.threshold)
+        found = bnb.search(self.nodes[node].loop_points, guess, lc.linear_window, lc.angular_window, lc.threshold)
         if found is None:
-            return 0
+            return None
         coarse, score = found
+        if response_spread(submap.field(c.local.blur_sigma), self.nodes[node].loop_points, coarse,
+                           lc.spread_radius) > lc.max_spread:
+            self.stats.loops_ambiguous += 1
+            return None
         hits = voxel_filter(self.nodes[node].scan.hits, c.scan.voxel_size)
         pose, cov = refine(submap.field(c.local.blur_sigma), hits, coarse, coarse, c.local)
         relative = between(submap.origin_local, pose)           # node in the submap's first node
-        self.graph.add_loop(submap.origin_node, node, relative, _in_frame(cov, pose[2]))
-        self.stats.loop_closures += 1
-        self.stats.extra.setdefault("loop_scores", []).append(round(score, 3))
-        return 1
+        return Candidate(submap.origin_node, node, relative, _in_frame(cov, pose[2]), score,
+                         correction(origin, here, relative))
 
     def _solve_loops(self) -> None:
         self.graph.update(extra_iterations=3)
@@ -247,12 +247,11 @@ class Slam2D:
         return np.array([n.stamp for n in self.nodes], dtype=np.int64), self.graph.poses()
 
     def build_map(self) -> ProbabilityGrid:
-        """The map from every scan at its optimised pose (exact; its cost grows with the run)."""
-        grid = ProbabilityGrid(self.config.map)
-        for pose, nd in zip(self.graph.poses(), self.nodes):
-            s = nd.scan
-            grid.insert(transform(pose, s.origin[None])[0], transform(pose, s.hits), transform(pose, s.misses))
-        return grid.cropped()
+        """The map in ``map``: the submaps, each moved by its first node's optimised pose."""
+        poses = self.graph.poses()
+        corrections = [compose(poses[s.origin_node], between(s.origin_local, np.zeros(3)))
+                       for s in self.submaps.all]
+        return assemble(self.submaps.all, corrections, self.config.map).cropped()
 
 
 def _in_frame(cov: np.ndarray, theta: float) -> np.ndarray:

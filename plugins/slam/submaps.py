@@ -12,14 +12,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
-from pydantic import BaseModel, Field
+from pydantic import Field
+
+from sojourn.core.params import Settings
 
 from sojourn.plugins.slam.grid import GridConfig, ProbabilityGrid
 from sojourn.plugins.slam.matching import BranchAndBound, MatchField, transform
 
 
-class SubmapConfig(BaseModel):
+class SubmapConfig(Settings):
     scans_per_submap: int = Field(25, ge=2, description="a new submap starts every this many scans; a submap "
                                   "is finished at twice this many")
     grid: GridConfig = Field(default_factory=GridConfig, description="resolution and hit/miss model of the submaps")
@@ -80,3 +83,42 @@ class Submaps:
         submap = Submap(len(self.all), node, local_pose.copy(), ProbabilityGrid(self.config.grid))
         self.all.append(submap)
         self.active.append(submap)
+
+
+def assemble(submaps: list[Submap], corrections: list[np.ndarray], config: GridConfig) -> ProbabilityGrid:
+    """The map: every submap's grid moved by its correction (local → map) and resampled onto one
+    grid; a cell's log-odds is the mean over the submaps that observed it (each scan lives in two
+    submaps, so a sum would count it twice). Costs one image warp per submap, however long the run."""
+    out = ProbabilityGrid(config)
+    parts = []
+    for submap, correction in zip(submaps, corrections):
+        g = submap.grid.cropped()
+        if g.logodds.size == 0:
+            continue
+        h, w = g.shape
+        corners = g.origin + np.array([[0, 0], [w, 0], [0, h], [w, h]]) * g.res
+        parts.append((g, correction, transform(correction, corners)))
+    if not parts:
+        return out
+    lo = np.min([c.min(0) for _, _, c in parts], axis=0)
+    hi = np.max([c.max(0) for _, _, c in parts], axis=0)
+    out.origin = np.floor(lo / out.res) * out.res
+    size = np.ceil((hi - out.origin) / out.res).astype(int) + 1
+    total = np.zeros((size[1], size[0]), np.float32)
+    count = np.zeros_like(total)
+    for g, correction, _ in parts:
+        # Inverse map: output pixel (col, row) → map point → the submap's local point → its pixel.
+        c, s = np.cos(correction[2]), np.sin(correction[2])
+        rot_inv = np.array([[c, s], [-s, c]])
+        a = rot_inv * (out.res / g.res)
+        b = rot_inv @ (out.origin + 0.5 * out.res - correction[:2]) / g.res - g.origin / g.res - 0.5
+        m = np.hstack([a, b[:, None]]).astype(np.float64)
+        flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+        lo_w = cv2.warpAffine(g.logodds, m, (size[0], size[1]), flags=flags, borderValue=0)
+        kn_w = cv2.warpAffine(g.known.astype(np.float32), m, (size[0], size[1]), flags=flags, borderValue=0)
+        seen = kn_w > 0.5
+        total[seen] += lo_w[seen] / kn_w[seen]      # undo the blend with unknown (0) neighbours
+        count[seen] += 1
+    out.known = count > 0
+    out.logodds = np.where(out.known, total / np.maximum(count, 1), 0).astype(np.float32)
+    return out

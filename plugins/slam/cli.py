@@ -1,0 +1,66 @@
+"""``sojourn slam``: the SLAM offline. Kept light: this module is imported on every ``sojourn`` call."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def register(sub) -> None:
+    p = sub.add_parser("slam", help="run the 2D SLAM on a recording or a CARMEN log")
+    actions = p.add_subparsers(dest="slam_action", required=True)
+    r = actions.add_parser("run", help="SLAM a recording (.mcap) or a CARMEN log (.clf/.log) as fast as it "
+                           "goes: trajectory.tum, map.pgm/.yaml/.png, summary.yaml")
+    r.add_argument("input", help="RECORDING.mcap or a CARMEN log")
+    r.add_argument("-o", "--output", required=True, metavar="OUTDIR")
+    r.add_argument("--scan", metavar="KEY", help="LaserScan topic (default: the recording's only one, or */scan)")
+    r.add_argument("--odom", metavar="KEY", help="Odometry topic (default: the only one, or */odom)")
+    r.add_argument("--truth", metavar="KEY", help="ground-truth Odometry topic drawn on map.png "
+                   "(default: */ground_truth if recorded)")
+    r.add_argument("--config", metavar="YAML", help="SLAM settings file (the `slam` params of the plugin)")
+    r.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                   help="override one setting, e.g. loop_closure.threshold=0.6 (repeatable)")
+    r.set_defaults(func=cmd_slam_run)
+
+
+def load_config(config_file: str | None, overrides: list[str]):
+    """SlamConfig from a YAML file and dotted ``a.b=v`` overrides (values parsed as YAML); errors
+    name the file, line and field."""
+    from pathlib import Path
+
+    from pydantic import ValidationError
+
+    from sojourn.core.config import ConfigError, Positions, load_yaml
+    from sojourn.core.params import apply_assignments
+    from sojourn.plugins.slam.slam import SlamConfig
+
+    positions = Positions()
+    data: dict = {}
+    if config_file:
+        data, locs = load_yaml(Path(config_file), "SLAM settings")
+        positions.add(Path(config_file), locs)
+    try:
+        apply_assignments(data, overrides)
+        return SlamConfig.model_validate(data)
+    except ValidationError as e:
+        raise ConfigError(positions.errors(e)) from None
+    except ValueError as e:
+        raise ConfigError(f"--set: {e}") from None
+
+
+def cmd_slam_run(a: argparse.Namespace) -> int:
+    from sojourn.core.config import ConfigError
+    from sojourn.plugins.slam.offline import run
+
+    try:
+        config = load_config(a.config, a.set)
+        summary = run(a.input, a.output, config, a.scan, a.odom, a.truth,
+                      progress=lambda line: print(f"slam: {line}", file=sys.stderr, flush=True))
+    except (ConfigError, ValueError, OSError) as e:
+        print(f"sojourn slam: {e}", file=sys.stderr)
+        return 1
+    print(f"{summary['scans_added']} of {summary['scans_in']} scans added, {summary['loop_closures']} loop "
+          f"closures ({summary['loops_rejected']} rejected); {summary['duration_s']:.0f} s of data in "
+          f"{summary['wall_s']:.1f} s ({summary['real_time_factor']}x real time)")
+    print(f"wrote {a.output}/trajectory.tum, map.pgm, map.yaml, map.png, summary.yaml")
+    return 0

@@ -1,0 +1,113 @@
+"""``sojourn slam run``: the SLAM on a recording or a CARMEN log, as fast as it goes, to files.
+
+Writes into the output folder: ``trajectory.tum`` (the optimised pose of every scan added),
+``map.pgm`` + ``map.yaml`` (map_server format), ``map.png`` (the map with the trajectory, and the
+ground truth where the recording has one), and ``summary.yaml`` (counts and timings).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from sojourn.plugins.slam.mapfile import write_map, write_tum
+from sojourn.plugins.slam.pose_graph import between
+from sojourn.plugins.slam.slam import Slam2D, SlamConfig
+from sojourn.plugins.slam.sources import PoseTrack, carmen_scans, mcap_scans, mcap_topics, read_odometry
+
+CARMEN_SUFFIXES = (".clf", ".log", ".carmen", ".gfs")
+
+
+def scan_source(path: Path, config: SlamConfig, scan_key: str | None, odom_key: str | None):
+    if path.suffix.lower() in CARMEN_SUFFIXES:
+        return carmen_scans(path, config.scan)
+    return mcap_scans(path, config.scan, scan_key, odom_key)
+
+
+def ground_truth(path: Path, truth_key: str | None) -> PoseTrack | None:
+    """The recording's ground truth (``truth_key``, or a topic ending in /ground_truth), if any."""
+    if path.suffix.lower() in CARMEN_SUFFIXES:
+        return None
+    topics = mcap_topics(path)
+    key = truth_key or next((k for k, t in sorted(topics.items())
+                             if t == "sojourn/Odometry" and k.endswith("/ground_truth")), None)
+    if key is None:
+        return None
+    if key not in topics:
+        raise ValueError(f"no topic {key!r} in {path}")
+    return read_odometry(path, key)
+
+
+def run(path: str | Path, outdir: str | Path, config: SlamConfig | None = None, scan_key: str | None = None,
+        odom_key: str | None = None, truth_key: str | None = None, progress=None) -> dict:
+    """Run the SLAM over ``path`` and write the outputs; returns the summary."""
+    path, outdir = Path(path), Path(outdir)
+    config = config or SlamConfig()
+    slam = Slam2D(config)
+    t0 = time.perf_counter()
+    first = last = None
+    slam_s = 0.0
+    for record in scan_source(path, config, scan_key, odom_key):
+        first = record.stamp if first is None else first
+        last = record.stamp
+        t = time.perf_counter()
+        result = slam.add_scan(record.stamp, record.scan, record.odom)
+        slam_s += time.perf_counter() - t
+        if progress and result.added and len(slam.nodes) % 100 == 0:
+            progress(f"{len(slam.nodes)} scans added, {slam.stats.loop_closures} loop closures, "
+                     f"{(last - first) * 1e-9:.0f} s of data")
+    if first is None:
+        raise ValueError(f"{path}: no scans")
+    wall = time.perf_counter() - t0
+    stamps, poses = slam.trajectory()
+    grid = slam.build_map()
+    outdir.mkdir(parents=True, exist_ok=True)
+    write_tum(outdir / "trajectory.tum", stamps, poses)
+    write_map(outdir / "map", grid.to_occupancy(), grid.res, tuple(grid.origin))
+    truth = ground_truth(path, truth_key)
+    plot(outdir / "map.png", grid, poses, _truth_in_map(truth, stamps) if truth is not None else None)
+    duration = (last - first) * 1e-9
+    stats = asdict(slam.stats)
+    stats.pop("extra")
+    summary = {"input": str(path), "duration_s": round(duration, 3), "wall_s": round(wall, 3),
+               "slam_s": round(slam_s, 3), "real_time_factor": round(duration / wall, 2) if wall else None,
+               **stats, "map_cells": list(grid.shape), "map_resolution": grid.res}
+    (outdir / "summary.yaml").write_text(yaml.safe_dump(summary, sort_keys=False))
+    return summary
+
+
+def _truth_in_map(truth: PoseTrack, stamps: np.ndarray) -> np.ndarray:
+    """Ground truth at the scans' stamps in the map frame, which is the rover's start pose (the
+    truth's first sample), as the thesis's Chapter 7 has it."""
+    start = truth.at(int(truth.stamps[0]))
+    rows = [truth.at(int(s)) for s in stamps]
+    return np.array([between(start, r) if r is not None else (np.nan,) * 3 for r in rows])
+
+
+def plot(path: Path, grid, poses: np.ndarray, truth: np.ndarray | None) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    occ = grid.probability()
+    occ[~grid.known] = 0.5
+    h, w = occ.shape
+    lo = grid.origin
+    fig, ax = plt.subplots(figsize=(8, 8 * max(h, 1) / max(w, 1) + 0.5))
+    ax.imshow(1 - occ, cmap="gray", vmin=0, vmax=1, origin="lower",
+              extent=[lo[0], lo[0] + w * grid.res, lo[1], lo[1] + h * grid.res])
+    if truth is not None:
+        ax.plot(truth[:, 0], truth[:, 1], color="tab:green", lw=1.5, label="ground truth")
+    ax.plot(poses[:, 0], poses[:, 1], color="tab:red", lw=1.2, label="SLAM")
+    ax.set_xlabel("x in map [m]")
+    ax.set_ylabel("y in map [m]")
+    ax.legend(loc="upper right")
+    ax.set_aspect("equal")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

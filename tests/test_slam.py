@@ -1,0 +1,229 @@
+"""The 2D SLAM: loop closure in a ring corridor, matching against a wrong prior, bad input, map
+and trajectory files, CARMEN logs, and the plugin live over the bus."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import Collector, joined, run_file, sojourn, start, stop_launcher, wait_for
+from planar_world import BEAMS, World, between, compose, drifting_odometry, loop_path, scan_at
+from sojourn.core.tf import TfListener
+from sojourn.plugins.slam.mapfile import read_map, read_pgm, write_map
+from sojourn.plugins.slam.scan import Scan, ScanConfig
+from sojourn.plugins.slam.slam import Slam2D, SlamConfig
+from sojourn.schemas import Odometry, OccupancyGrid, Path
+
+MOUNT = np.array([0.2, 0.0, 0.0])
+STEP_NS = 100_000_000
+
+
+def drive(config: SlamConfig | None = None, n: int = 520, heading_bias: float = 0.012, scale: float = 1.02,
+          corrupt=None, seed: int = 1, sigma: float = 0.03, max_range: float = 8.0):
+    """Drive the loop 1.25 times (≈ 52 m, a scan every ≈ 10 cm) with a drifting odometer; return
+    the SLAM, the truth, the odometry, the result of each scan and the truth at each added scan."""
+    world, rng = World(seed), np.random.default_rng(seed)
+    truth = loop_path(n, laps=1.25)
+    odom = drifting_odometry(truth, heading_bias, scale)
+    slam = Slam2D(config)
+    cfg = slam.config.scan
+    live = []
+    for i, (t, o) in enumerate(zip(truth, odom)):
+        ranges = scan_at(world, t, rng, sigma=sigma, max_range=max_range)
+        odom_i = o
+        if corrupt is not None:
+            ranges, odom_i = corrupt(i, ranges, o)
+        result = slam.add_scan(i * STEP_NS, Scan.from_ranges(ranges, BEAMS, cfg, MOUNT), odom_i)
+        live.append((i, result))
+    stamps, _ = slam.trajectory()
+    return slam, truth, odom, live, truth[(stamps // STEP_NS).astype(int)]
+
+
+def errors(poses: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    # The map frame is the first scan's odometry pose, which is the truth's start here.
+    return np.hypot(*(poses[:, :2] - truth[:, :2]).T)
+
+
+def test_the_loop_closes_and_the_error_after_closure_is_smaller():
+    slam, truth, odom, live, truth_at_nodes = drive()
+    assert slam.stats.loop_closures >= 1 and slam.stats.loops_rejected == 0
+    # The live pose over the ten scans before the first closure, and over the ten after it.
+    first = next(i for i, r in live if r.loop_closures)
+    live_error = [np.hypot(*(r.pose[:2] - truth[i, :2])) for i, r in live]
+    assert np.mean(live_error[first:first + 10]) < 0.5 * np.mean(live_error[first - 10:first])
+    _, poses = slam.trajectory()
+    err = errors(poses, truth_at_nodes)
+    odom_err = np.hypot(*(odom[:, :2] - truth[:, :2]).T)
+    assert odom_err.max() > 1.0                    # the odometer alone is metres off by the end
+    assert err.mean() < 0.08 and err[-1] < 0.08, (err.mean(), err[-1])
+
+    # Without loop closure (a threshold nothing reaches) the same drive ends farther off.
+    no_loops = SlamConfig.model_validate({"loop_closure": {"threshold": 1.0}})
+    slam2, *_, truth2 = drive(no_loops)
+    assert slam2.stats.loop_closures == 0
+    err2 = errors(slam2.trajectory()[1], truth2)
+    assert err2[-1] > err[-1] and err2.mean() > err.mean()
+
+
+def test_a_wrongly_offset_prior_is_corrected_by_matching():
+    world, rng = World(3), np.random.default_rng(3)
+    truth = loop_path(400)[:12]
+    slam = Slam2D(SlamConfig.model_validate({"motion_filter": {"distance": 0.0}}))
+    cfg = slam.config.scan
+    for i in range(10):                             # exact odometry: a good submap to match against
+        slam.add_scan(i * STEP_NS, Scan.from_ranges(scan_at(world, truth[i], rng), BEAMS, cfg, MOUNT), truth[i])
+    wrong = compose(truth[10], np.array([0.12, -0.09, math.radians(3.0)]))
+    result = slam.add_scan(10 * STEP_NS, Scan.from_ranges(scan_at(world, truth[10], rng), BEAMS, cfg, MOUNT), wrong)
+    assert result.added
+    # 15 cm and 3° off before; along this corridor x is the weakly pinned direction.
+    assert np.hypot(*(result.pose[:2] - truth[10, :2])) < 0.05
+    assert abs(between(truth[10], result.pose)[2]) < math.radians(0.5)
+
+
+def test_empty_scans_nan_ranges_and_an_odometry_gap_neither_crash_nor_corrupt_the_map():
+    def corrupt(i, ranges, odom):
+        if 100 <= i < 110:
+            return np.full_like(ranges, np.inf), odom       # nothing in range
+        if 150 <= i < 160:
+            ranges = ranges.copy()
+            ranges[::3] = np.nan                             # a third of the beams NaN
+            return ranges, odom
+        if 200 <= i < 215:
+            return ranges, None                              # no odometry for 1.5 s
+        if i == 215:
+            return ranges, odom + np.array([0.0, 0.0, 0.0])
+        return ranges, odom
+
+    slam, truth, odom, live, truth_at_nodes = drive(corrupt=corrupt)
+    assert all(np.all(np.isfinite(r.pose)) for _, r in live)
+    assert slam.stats.odometry_gaps == 0 or slam.stats.matched > 0
+    err = errors(slam.trajectory()[1], truth_at_nodes)
+    assert err.max() < 0.3 and err.mean() < 0.12, (err.max(), err.mean())
+    grid = slam.build_map()
+    occ = grid.to_occupancy()
+    assert np.isfinite(grid.logodds).all()
+    # The walls are where the world has them: the outer wall y = -2 (x 3–12), free space at y = 0.
+    for x in (3.0, 7.0, 11.0):
+        wall = _cell_value(grid, occ, x, -2.0, search=2)
+        free = _cell_value(grid, occ, x, 0.0, search=0)
+        assert wall > 65 and 0 <= free < 35, (x, wall, free)
+
+
+def _cell_value(grid, occ, x, y, search: int) -> int:
+    r, c = grid.cells(np.array([[x, y]]))[0]
+    window = occ[r - search:r + search + 1, c - search:c + search + 1]
+    return int(window.max())
+
+
+def test_map_files_load_back_with_their_dimensions_and_origin(tmp_path):
+    occ = np.full((30, 40), -1, np.int8)
+    occ[5:25, 5:35] = 0
+    occ[10, 20] = 100                         # one occupied cell, 10 rows above the origin
+    pgm, meta = write_map(tmp_path / "map", occ, 0.05, (-1.25, 3.5))
+    info = yaml.safe_load(meta.read_text())
+    assert info["image"] == "map.pgm" and info["resolution"] == 0.05 and info["origin"] == [-1.25, 3.5, 0.0]
+    assert read_pgm(pgm).shape == (30, 40)
+    back, res, origin = read_map(meta)
+    assert back.shape == occ.shape and res == 0.05 and origin == (-1.25, 3.5)
+    assert np.array_equal(back, occ) and back[10, 20] == 100
+
+
+def write_carmen(path, n: int = 520, seed: int = 1, bad_line: bool = False) -> np.ndarray:
+    world, rng = World(seed), np.random.default_rng(seed)
+    truth = loop_path(n, laps=1.25)
+    odom = drifting_odometry(truth, 0.012, 1.02)
+    with open(path, "w") as f:
+        f.write("# a CARMEN log written by the test\nPARAM robot_front_laser_max 12.0 host 0\n")
+        for i, (t, o) in enumerate(zip(truth, odom)):
+            ranges = np.nan_to_num(scan_at(world, t, rng, sigma=0.03, max_range=8.0), posinf=81.9)  # no return
+            laser = compose(o, MOUNT)
+            stamp = 1000.0 + 0.1 * i
+            f.write(f"ODOM {o[0]:.4f} {o[1]:.4f} {o[2]:.5f} 0.5 0 0 {stamp:.3f} host {stamp:.3f}\n")
+            f.write(f"FLASER {len(ranges)} " + " ".join(f"{r:.3f}" for r in ranges)
+                    + f" {laser[0]:.4f} {laser[1]:.4f} {laser[2]:.5f} {o[0]:.4f} {o[1]:.4f} {o[2]:.5f}"
+                    + f" {stamp:.3f} host {stamp:.3f}\n")
+            if bad_line and i == 5:
+                f.write("FLASER 361 1.0 2.0\n")
+    return truth
+
+
+def test_slam_run_on_a_carmen_log_writes_trajectory_and_map(tmp_path):
+    log = tmp_path / "corridor.clf"
+    truth = write_carmen(log)
+    out = tmp_path / "out"
+    r = sojourn("slam", "run", str(log), "-o", str(out), timeout=120)
+    assert r.returncode == 0, r.stdout
+    assert "loop closures" in r.stdout
+    summary = yaml.safe_load((out / "summary.yaml").read_text())
+    assert summary["scans_in"] == len(truth) and summary["loop_closures"] >= 1
+    rows = np.loadtxt(out / "trajectory.tum")
+    assert rows.shape == (summary["scans_added"], 8)
+    stamps = np.rint((rows[:, 0] - 1000.0) / 0.1).astype(int)
+    err = np.hypot(*(rows[:, 1:3] - truth[stamps, :2]).T)
+    assert err.mean() < 0.08, err.mean()
+    occ, res, origin = read_map(out / "map.yaml")
+    assert res == 0.05 and occ.shape == tuple(summary["map_cells"])
+    assert (out / "map.png").stat().st_size > 10_000
+
+
+def test_slam_run_names_a_malformed_carmen_line_and_a_bad_setting(tmp_path):
+    log = tmp_path / "bad.clf"
+    write_carmen(log, n=20, bad_line=True)
+    r = sojourn("slam", "run", str(log), "-o", str(tmp_path / "o"))
+    assert r.returncode == 1 and f"{log}:15: malformed FLASER line" in r.stdout, r.stdout
+    r = sojourn("slam", "run", str(log), "-o", str(tmp_path / "o"), "--set", "loop_closure.treshold=0.5")
+    assert r.returncode == 1 and "loop_closure.treshold" in r.stdout and "Extra inputs" in r.stdout, r.stdout
+
+
+LAUNCH = """
+sigint_timeout_s: 5
+plugins:
+  - {name: tf, plugin: tf}
+  - name: rover
+    plugin: planar_world:PlanarRover
+    params: {speed: 2.0, scan_hz: 10}
+  - name: slam
+    plugin: slam
+    params: {map_period_s: 0.5, slam: {motion_filter: {distance: 0.3}}}
+"""
+
+
+def test_slam_plugin_maps_live_and_publishes_pose_path_and_map_to_odom(tmp_path, namespace, port):
+    proc = start("launch", str(run_file(tmp_path, namespace, port, LAUNCH)))
+    session = None
+    try:
+        session = joined(port, namespace, "tf", "rover", "slam")
+        poses = Collector(session, f"{namespace}/pose", Odometry)
+        maps = Collector(session, f"{namespace}/map", OccupancyGrid)
+        binary = Collector(session, f"{namespace}/map_binary", OccupancyGrid)
+        paths = Collector(session, f"{namespace}/path", Path)
+        wait_for(lambda: len(maps) >= 3 and len(paths) >= 10, timeout=30, what="maps and paths")
+        tf = TfListener(session, namespace)
+        correction = tf.lookup("map", "odom", timeout_s=5)
+        assert np.all(np.isfinite(correction.translation))
+        pose = poses.items[-1]
+        assert pose.header.frame_id == "map" and pose.child_frame_id == "base_link"
+        assert pose.pose.covariance[0, 0] > 0
+        grid = maps.items[-1]
+        assert grid.header.frame_id == "map" and grid.info.resolution == 0.05
+        assert set(np.unique(binary.items[-1].data)) <= {0, 100}
+        assert np.any(grid.data > 65) and np.any((grid.data >= 0) & (grid.data < 35))
+        # The outer wall (y = -2 in the world, which is the map frame here) is in the map.
+        row = int((-2.0 - grid.info.origin.position.y) / grid.info.resolution)
+        col = int((4.0 - grid.info.origin.position.x) / grid.info.resolution)
+        assert 0 <= row < grid.info.height and 0 <= col < grid.info.width, (row, col, grid.info)
+        assert grid.data[max(row - 2, 0):row + 3, max(col - 2, 0):col + 3].max() > 65
+        path = paths.items[-1]
+        assert len(path.poses) >= 10 and path.header.frame_id == "map"
+        stamps = [p.header.stamp for p in path.poses]
+        assert stamps == sorted(stamps)
+        time.sleep(0.2)
+    finally:
+        if session is not None:
+            session.close()
+        out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
+    assert "Traceback" not in out, out
