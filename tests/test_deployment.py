@@ -16,6 +16,7 @@ import pytest
 
 from conftest import ENV, SOJOURN, Collector, Lines, joined, run_file, sojourn, start, wait_for, write_launch
 from sojourn.core import bus
+from sojourn.core.recording import read_messages
 from sojourn.schemas import LaserScan
 
 
@@ -165,11 +166,12 @@ def test_two_computers_messages_flow_a_cut_link_is_reported_and_traffic_resumes(
             host: rover
           - {{name: relay, plugin: "fixture_plugins:Relay", remap: {{out: relayed/scan}}}}
           - {{name: monitor, plugin: scan_monitor}}
+          - {{name: recorder, plugin: recorder, params: {{output: "{tmp_path / 'base.mcap'}", topics: [scan], flush_period_s: 0.2}}}}
         """)
     launcher = spawn(*SOJOURN, "launch", str(f), netns=base)
     echo = None
     try:
-        wait_for(lambda: "all plugins up" in launcher.text() or launcher.proc.poll() is not None, timeout=20,
+        wait_for(lambda: "all plugins up" in launcher.text() or launcher.proc.poll() is not None, timeout=45,
                  what="the launcher's plugins up")
         assert "all plugins up" in launcher.text(), launcher.text()
         nodes = subprocess.run(["ip", "netns", "exec", base, *SOJOURN, "node", "list", "-n", namespace],
@@ -180,14 +182,14 @@ def test_two_computers_messages_flow_a_cut_link_is_reported_and_traffic_resumes(
         t_start = time.monotonic()
         wait_for(lambda: arrived(t_start) >= 10, timeout=10, what="scans from the rover, relayed on the base")
 
-        t_cut = time.monotonic()
+        t_cut, wall_cut = time.monotonic(), time.time_ns()
         assert _ip("-n", rover, "link", "set", two_hosts["rover_if"], "down").returncode == 0
         wait_for(lambda: launcher.since(t_cut, r"host 'rover' lost .*plugins out of reach: tf, scanner"),
                  timeout=5, what="the launcher reporting the lost host")
         t_lost = launcher.since(t_cut, "host 'rover' lost")[0]
         time.sleep(max(0.0, t_cut + 4.0 - time.monotonic()))
         during = arrived(t_cut + 1.0)  # what was in flight when the link went may still land
-        t_up = time.monotonic()
+        t_up, wall_up = time.monotonic(), time.time_ns()
         assert _ip("-n", rover, "link", "set", two_hosts["rover_if"], "up").returncode == 0
         wait_for(lambda: arrived(t_up) >= 10, timeout=15, what="scans flowing again after the link came back")
         t_resumed = echo.since(t_up, r"^--- ")[9]
@@ -204,5 +206,13 @@ def test_two_computers_messages_flow_a_cut_link_is_reported_and_traffic_resumes(
         agent_text = agent.stop()
     assert launcher.proc.returncode == 0, text
     assert "Traceback" not in text + agent_text, text + agent_text
-    for name in ("tf@rover", "scanner@rover", "relay", "monitor"):
+    for name in ("tf@rover", "scanner@rover", "relay", "monitor", "recorder"):
         assert re.search(rf"\n\[launch\]\s+{name}\s+\S+\s+exit 0", text), (name, text)
+    # The base's recording: the rover's scans before and after the cut, in order.
+    stamps = [m.header.stamp for *_, m in read_messages(tmp_path / "base.mcap")]
+    assert stamps == sorted(stamps)
+    before, after = sum(t < wall_cut for t in stamps), sum(t > wall_up for t in stamps)
+    cut = sum(wall_cut <= t <= wall_up for t in stamps)
+    assert before >= 10 and after >= 10, (before, after)
+    print(f"recorded on the base: {before} scans before the cut, {cut} stamped during the "
+          f"{(wall_up - wall_cut) / 1e9:.1f} s cut (of {(wall_up - wall_cut) / 1e9 * 20:.0f} sent), {after} after")
