@@ -92,13 +92,13 @@ def test_unknown_and_unreachable_hosts_are_clear_errors(tmp_path, namespace, por
 
 
 def test_agent_stops_the_plugins_of_a_launcher_that_died(tmp_path, namespace, port):
-    agent_port = bus.free_port()
-    agent = spawn(*SOJOURN, "agent", "--name", "mast", "--listen", f"tcp/127.0.0.1:{agent_port}",
-                  "--orphan-timeout", "1")
+    # This time the agent connects to the launcher (it retries until the launcher is up).
+    agent = spawn(*SOJOURN, "agent", "--name", "mast", "--listen", f"tcp/127.0.0.1:{bus.free_port()}",
+                  "--connect", f"tcp/127.0.0.1:{port}", "--orphan-timeout", "1")
     f = write_launch(tmp_path, f"""
         namespace: {namespace}
         bus: {{listen: [tcp/127.0.0.1:{port}], lease_s: 0.5}}
-        hosts: {{mast: {{connect: [tcp/127.0.0.1:{agent_port}]}}}}
+        hosts: {{mast: {{}}}}
         plugins:
           - {{name: ticker, plugin: fixture_plugins:Ticker, host: mast}}
         """)
@@ -107,7 +107,9 @@ def test_agent_stops_the_plugins_of_a_launcher_that_died(tmp_path, namespace, po
         wait_for(lambda: f"{namespace}/ticker" in agent.text(), timeout=15, what="the agent starting ticker")
         launcher.kill()  # SIGKILL: it cannot tell the agent anything
         launcher.communicate()
-        wait_for(lambda: f"{namespace}/ticker exit" in agent.text(), timeout=10, what="the agent stopping the orphan")
+        # (on a slow machine it may still be starting: then SIGINT ends it before its handlers are in)
+        wait_for(lambda: re.search(rf"{namespace}/ticker (exit|killed by)", agent.text()), timeout=10,
+                 what="the agent stopping the orphan")
         assert f"the launcher of {namespace!r} has been unreachable for 1 s" in agent.text()
     finally:
         agent.stop()
