@@ -95,10 +95,24 @@ def test_estimate_outside_the_truths_span_is_left_out_not_extrapolated():
         evaluate(TRUTH, estimate(np.array([11.5, 12.0]), np.zeros(2), np.zeros(2)))
 
 
-def test_an_estimate_starting_later_keeps_the_truths_start_frame():
+def test_an_estimate_starting_later_keeps_the_truths_start_frame_when_anchored_on_the_truth():
     # Starts at t = 4 s, where the rover is 4 m along: its odom frame is still the start frame.
-    r = evaluate(TRUTH, estimate(EST_T + 4))
+    r = evaluate(TRUTH, estimate(EST_T + 4), anchor="truth")
     assert r.times[0] == 4.5 and np.allclose(r.errors, np.column_stack([-DX, -DY]), atol=1e-12)
+
+
+def test_anchored_on_the_estimate_both_start_together_at_its_first_sample():
+    # An estimator whose frame begins with its first sample (a visual odometry's first image):
+    # the same motion, seen from where it started, has no error at all.
+    truth_xy = TRUTH.at(EST_T * S + 4 * S)
+    start = truth_xy.start_frame().inverse()
+    own = truth_xy.transformed(start)
+    est = Trajectory(own.stamps, own.positions, own.orientations, name="vo")
+    r = evaluate(TRUTH, est, anchor="estimate")
+    assert np.allclose(r.errors, 0, atol=1e-9) and r.norm.mean < 1e-9
+    assert evaluate(TRUTH, est).norm.mean > 1.0     # what the default anchor, the truth's start, makes of it
+    with pytest.raises(ValueError, match="anchor"):
+        evaluate(TRUTH, est, anchor="world")
 
 
 def test_a_time_offset_is_applied_before_association():

@@ -168,13 +168,28 @@ def relative_pose_error(truth: Trajectory, estimate: Trajectory, delta: float = 
     return Rpe(delta, unit, len(i), Stats.of(np.hypot(*(et - gt).T)), Stats.of(np.abs(_wrap(er - gr))))
 
 
+ANCHORS = ("estimate", "truth")
+
+
 def evaluate(truth: Trajectory, estimate: Trajectory, rpe_delta: float = 1.0, rpe_unit: str = "m",
-             t_offset_s: float = 0.0) -> Report:
+             t_offset_s: float = 0.0, anchor: str = "truth") -> Report:
     """Compare ``estimate`` (in a frame that starts at the rover's start pose: odom, map) with
-    ``truth`` (in the world): the thesis's error statistics, the SE(2)-aligned ATE and the RPE."""
-    start = truth.start_frame().inverse()
-    truth = truth.transformed(start, frame="start")   # the truth in the frame it started in
-    gt, est, skipped = associate(truth, estimate, t_offset_s)
+    ``truth`` (in the world): the thesis's error statistics, the SE(2)-aligned ATE and the RPE.
+
+    ``anchor`` says where the start frame is: ``truth`` (default) — the estimate's frame is the
+    truth's first pose, for one whose frame began with the run (odom, and a map on it);
+    ``estimate`` — both trajectories from their pose at the estimate's first sample, for an
+    estimator whose frame begins when it does (a visual odometry's first image; evo's
+    ``--align_origin``)."""
+    if anchor not in ANCHORS:
+        raise ValueError(f"anchor must be one of {ANCHORS}, not {anchor!r}")
+    if anchor == "truth":
+        truth = truth.transformed(truth.start_frame().inverse(), frame="start")
+        gt, est, skipped = associate(truth, estimate, t_offset_s)
+    else:
+        gt, est, skipped = associate(truth, estimate, t_offset_s)
+        gt = gt.transformed(gt.start_frame().inverse(), frame="start")
+        est = est.transformed(est.start_frame().inverse(), frame="start")
     gxy, exy = gt.positions[:, :2], est.positions[:, :2]
     err = gxy - exy
     norm = np.hypot(err[:, 0], err[:, 1])

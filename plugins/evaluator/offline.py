@@ -116,8 +116,9 @@ def export_tum(inputs: Inputs, directory: str | os.PathLike) -> list[Path]:
             *(e.to_tum(Path(directory) / tum_name(e.name or f"estimate{i}")) for i, e in enumerate(inputs.estimates))]
 
 
-def run(inputs: Inputs, rpe_delta: float = 1.0, rpe_unit: str = "m", t_offset_s: float = 0.0) -> list[Report]:
-    return [evaluate(inputs.truth, e, rpe_delta, rpe_unit, t_offset_s) for e in inputs.estimates]
+def run(inputs: Inputs, rpe_delta: float = 1.0, rpe_unit: str = "m", t_offset_s: float = 0.0,
+        anchor: str = "truth") -> list[Report]:
+    return [evaluate(inputs.truth, e, rpe_delta, rpe_unit, t_offset_s, anchor) for e in inputs.estimates]
 
 
 def write_report(directory: str | os.PathLike, inputs: Inputs, reports: list[Report], command: str = "",
