@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from conftest import Collector, joined, sojourn, start, stop_launcher, wait_for, write_launch
+from conftest import Collector, joined, sojourn, start, stop_launcher, write_launch
 from sojourn.core import bus, codec
 from sojourn.schemas import Header, LaserScan, PoseStamped
 
