@@ -151,7 +151,9 @@ class DepthCamera(RayCastSensor):
         base_frame: str = "base_link"
         link_frame: str = "depth_camera_link"
         frame_id: str = Field("depth_camera_optical_frame", description="frame of points and images")
-        tf_timeout_s: float = Field(0.05, ge=0, description="wall time to wait for the pose at a sample's stamp")
+        tf_timeout_s: float = Field(1.0, ge=0, description="wall time to wait for the pose at a sample's stamp; on "
+                                    "sim time it is on its way (the simulator sends it before the clock), but a "
+                                    "loaded machine can deliver it late")
 
         @model_validator(mode="after")
         def _range(self) -> "DepthCamera.Params":

@@ -50,7 +50,9 @@ class Lidar(RayCastSensor):
         world_frame: str = Field("world", description="frame of the meshes and of the ground truth")
         base_frame: str = "base_link"
         frame_id: str = "lidar_link"
-        tf_timeout_s: float = Field(0.05, ge=0, description="wall time to wait for the pose at a sample's stamp")
+        tf_timeout_s: float = Field(1.0, ge=0, description="wall time to wait for the pose at a sample's stamp; on "
+                                    "sim time it is on its way (the simulator sends it before the clock), but a "
+                                    "loaded machine can deliver it late")
 
     outputs = {"scan": Output(LaserScan, block=True)}   # every sample counts: see RayCastSensor
     samples_are = "scans"

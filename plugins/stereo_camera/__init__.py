@@ -160,7 +160,9 @@ class StereoCamera(RayCastSensor):
         right_link: str = "stereo_right_link"
         left_frame: str = "stereo_left_optical_frame"
         right_frame: str = "stereo_right_optical_frame"
-        tf_timeout_s: float = Field(0.05, ge=0, description="wall time to wait for the pose at a sample's stamp")
+        tf_timeout_s: float = Field(1.0, ge=0, description="wall time to wait for the pose at a sample's stamp; on "
+                                    "sim time it is on its way (the simulator sends it before the clock), but a "
+                                    "loaded machine can deliver it late")
 
     # Every sample counts (see RayCastSensor): block rather than drop on a congested link.
     outputs = {"left_image": Output(Image, key="left/image_raw", block=True),
