@@ -79,7 +79,8 @@ class SampleSchedule:
             plugin.every(period_s, lambda: self._take(plugin.now()))
             return
         ns, session = plugin.namespace, plugin.session
-        self._ack = session.declare_publisher(ack_key(ns, plugin.name))
+        # A lost acknowledgement would hold the stepper for good: never dropped on congestion.
+        self._ack = session.declare_publisher(ack_key(ns, plugin.name), congestion_control=zenoh.CongestionControl.BLOCK)
         from sojourn.schemas import Clock
         self._token = None
         # Keep-last 1: only the newest time matters; the clock is held at a due time in lockstep.
