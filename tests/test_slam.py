@@ -13,7 +13,7 @@ import yaml
 from conftest import Collector, joined, run_file, sojourn, start, stop_launcher, wait_for
 from planar_world import BEAMS, World, between, compose, drifting_odometry, loop_path, scan_at
 from sojourn.core.tf import TfListener
-from sojourn.plugins.slam.mapfile import read_map, read_pgm, write_map
+from sojourn.plugins.slam.mapfile import MapError, read_map, write_map
 from sojourn.plugins.slam.scan import Scan, ScanConfig
 from sojourn.plugins.slam.slam import Slam2D, SlamConfig
 from sojourn.schemas import Odometry, OccupancyGrid, Path
@@ -126,10 +126,13 @@ def test_map_files_load_back_with_their_dimensions_and_origin(tmp_path):
     pgm, meta = write_map(tmp_path / "map", occ, 0.05, (-1.25, 3.5))
     info = yaml.safe_load(meta.read_text())
     assert info["image"] == "map.pgm" and info["resolution"] == 0.05 and info["origin"] == [-1.25, 3.5, 0.0]
-    assert read_pgm(pgm).shape == (30, 40)
+    assert pgm.read_bytes().startswith(b"P5")
     back, res, origin = read_map(meta)
     assert back.shape == occ.shape and res == 0.05 and origin == (-1.25, 3.5)
     assert np.array_equal(back, occ) and back[10, 20] == 100
+    (tmp_path / "bad.yaml").write_text("image: none.pgm\nresolution: 0.05\n")
+    with pytest.raises(MapError, match="bad.yaml: missing origin"):
+        read_map(tmp_path / "bad.yaml")
 
 
 def write_carmen(path, n: int = 520, seed: int = 1, bad_line: bool = False) -> np.ndarray:

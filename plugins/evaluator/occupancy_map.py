@@ -1,9 +1,5 @@
 """An occupancy map to draw trajectories over: the last OccupancyGrid on a recording's key, or a
-map_server map (a YAML file naming a PGM image, as ROS's map_server and nav2_map_server save).
-
-map_server YAML keys: ``image`` (path relative to the YAML), ``resolution`` (m/pixel),
-``origin`` [x, y, yaw] (pose of the lower-left pixel), ``negate``, ``occupied_thresh`` and
-``free_thresh``; a pixel's occupancy is p = (255 − value)/255 (value/255 when negated).
+map_server map (a YAML file naming a PGM image, read by sojourn.plugins.slam.mapfile).
 """
 
 from __future__ import annotations
@@ -15,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
+from sojourn.plugins.slam.mapfile import MapError, read_map
 
-class MapError(ValueError):
-    """A map that cannot be read."""
+__all__ = ["GridMap", "MapError"]
 
 
 @dataclass(frozen=True)
@@ -53,33 +49,5 @@ class GridMap:
 
     @classmethod
     def from_yaml(cls, path: str | os.PathLike) -> "GridMap":
-        import cv2
-        import yaml
-        path = Path(path)
-        try:
-            meta = yaml.safe_load(path.read_text())
-        except (OSError, yaml.YAMLError) as e:
-            raise MapError(f"cannot read map {path}: {e}") from None
-        if not isinstance(meta, dict):
-            raise MapError(f"{path}: not a map_server YAML (a mapping with image, resolution, origin)")
-        missing = [k for k in ("image", "resolution", "origin") if k not in meta]
-        if missing:
-            raise MapError(f"{path}: missing {', '.join(missing)}")
-        image = path.parent / str(meta["image"])
-        pixels = cv2.imread(str(image), cv2.IMREAD_GRAYSCALE)
-        if pixels is None:
-            raise MapError(f"{path}: cannot read its image {image}")
-        try:
-            resolution = float(meta["resolution"])
-            ox, oy, oyaw = (float(v) for v in meta["origin"])
-            occupied, free = float(meta.get("occupied_thresh", 0.65)), float(meta.get("free_thresh", 0.196))
-        except (TypeError, ValueError):
-            raise MapError(f"{path}: resolution, origin [x, y, yaw] and thresholds must be numbers") from None
-        if not resolution > 0:
-            raise MapError(f"{path}: resolution must be positive")
-        if abs(oyaw) > 1e-6:
-            raise MapError(f"{path}: a map origin rotated by {math.degrees(oyaw):.1f}° is not supported")
-        p = pixels.astype(float) / 255.0
-        p = p if meta.get("negate", 0) else 1.0 - p
-        cells = np.where(p > occupied, 100, np.where(p < free, 0, -1)).astype(np.int8)
-        return cls(cells[::-1].copy(), resolution, (ox, oy))   # image row 0 is the top (highest y)
+        cells, resolution, origin = read_map(path)
+        return cls(cells, resolution, origin)

@@ -35,6 +35,10 @@ class LoopClosureConfig(Settings):
     every: int = Field(2, ge=1, description="search on every n-th added scan (Cartographer's sampling ratio)")
     min_node_gap: int = Field(0, ge=0, description="only submaps whose newest scan is this many scans older; "
                               "0 means one submap's worth (scans_per_submap), so closures are revisits")
+    max_submaps: int = Field(3, ge=1, description="a search tries at most this many finished submaps, the "
+                             "nearest first")
+    cooldown: int = Field(10, ge=0, description="a submap that just closed a loop is not searched again for "
+                          "this many added scans: the closure pins it already, and searches cost")
     depth: int = Field(6, ge=1, le=10, description="branch-and-bound levels: the coarsest block is 2^(depth-1) cells")
     min_points: int = Field(30, ge=3, description="scans with fewer points are not used to close loops")
     max_spread: float = Field(0.15, gt=0, description="a match whose score stays near its peak over a wider "
@@ -51,6 +55,7 @@ class LoopClosureConfig(Settings):
 
 @dataclass
 class Candidate:
+    submap: int                 # the submap's index
     submap_node: int            # the submap's first node
     node: int
     relative: np.ndarray        # node's pose in submap_node's frame

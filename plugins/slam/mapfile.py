@@ -1,10 +1,9 @@
-"""Maps and trajectories on disk: ROS map_server's PGM + YAML, and TUM trajectory files.
+"""Maps on disk: ROS map_server's PGM + YAML.
 
 map_server format (http://wiki.ros.org/map_server): an 8-bit PGM whose first row is the map's
 top (highest y), and a YAML with image, resolution, origin [x, y, yaw] of the lower-left pixel,
 negate, occupied_thresh and free_thresh. Written in "trinary" mode: 0 (black) occupied, 254
-free, 205 unknown, as map_saver does. TUM (Sturm et al. 2012): one pose per line,
-``t x y z qx qy qz qw``, t in seconds.
+free, 205 unknown, as map_saver does.
 """
 
 from __future__ import annotations
@@ -40,51 +39,41 @@ def write_map(path_stem: str | Path, occupancy: np.ndarray, resolution: float, o
     return pgm, meta
 
 
+class MapError(ValueError):
+    """A map file that cannot be read."""
+
+
 def read_map(yaml_path: str | Path) -> tuple[np.ndarray, float, tuple[float, float]]:
     """Load a map_server map: (occupancy int8 array with row 0 at the lowest y, as OccupancyGrid:
-    100 occupied, 0 free, -1 unknown; resolution; origin x, y). Raises ValueError on a bad file."""
-    meta_path = Path(yaml_path)
-    meta = yaml.safe_load(meta_path.read_text())
-    for key in ("image", "resolution", "origin"):
-        if key not in meta:
-            raise ValueError(f"{meta_path}: map YAML has no {key!r}")
-    pixels = read_pgm(meta_path.parent / meta["image"])
-    p = (255 - pixels.astype(np.float64)) / 255.0 if not meta.get("negate", 0) else pixels / 255.0
-    occ = np.full(pixels.shape, -1, np.int8)
-    occ[p > float(meta.get("occupied_thresh", 0.65))] = 100
-    occ[p < float(meta.get("free_thresh", 0.196))] = 0
-    return occ[::-1].copy(), float(meta["resolution"]), (float(meta["origin"][0]), float(meta["origin"][1]))
+    100 occupied, 0 free, -1 unknown; resolution; origin x, y). A pixel's occupancy is
+    p = (255 − value)/255 (value/255 when negated). Raises MapError naming the file and field."""
+    import cv2
 
-
-def read_pgm(path: str | Path) -> np.ndarray:
-    """An 8-bit binary (P5) PGM as a uint8 array, first row first."""
-    data = Path(path).read_bytes()
-    tokens, pos = [], 0
-    while len(tokens) < 4:
-        while data[pos:pos + 1].isspace():
-            pos += 1
-        if data[pos:pos + 1] == b"#":
-            pos = data.index(b"\n", pos) + 1
-            continue
-        end = pos
-        while not data[end:end + 1].isspace():
-            end += 1
-        tokens.append(data[pos:end])
-        pos = end
-    if tokens[0] != b"P5" or int(tokens[3]) > 255:
-        raise ValueError(f"{path}: not an 8-bit binary PGM (P5)")
-    w, h = int(tokens[1]), int(tokens[2])
-    pixels = np.frombuffer(data, np.uint8, w * h, pos + 1)
-    return pixels.reshape(h, w)
-
-
-def write_tum(path: str | Path, stamps_ns: np.ndarray, poses: np.ndarray) -> Path:
-    """Planar poses (N×3: x, y, θ) at ``stamps_ns`` as a TUM file (z = 0, yaw quaternion)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w") as f:
-        f.write("# timestamp x y z qx qy qz qw\n")
-        for t, (x, y, th) in zip(stamps_ns, poses):
-            f.write(f"{int(t) // 1_000_000_000}.{int(t) % 1_000_000_000:09d} {x:.6f} {y:.6f} 0 "
-                    f"0 0 {math.sin(th / 2):.9f} {math.cos(th / 2):.9f}\n")
-    return path
+    path = Path(yaml_path)
+    try:
+        meta = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as e:
+        raise MapError(f"cannot read map {path}: {e}") from None
+    if not isinstance(meta, dict):
+        raise MapError(f"{path}: not a map_server YAML (a mapping with image, resolution, origin)")
+    missing = [k for k in ("image", "resolution", "origin") if k not in meta]
+    if missing:
+        raise MapError(f"{path}: missing {', '.join(missing)}")
+    image = path.parent / str(meta["image"])
+    pixels = cv2.imread(str(image), cv2.IMREAD_GRAYSCALE)
+    if pixels is None:
+        raise MapError(f"{path}: cannot read its image {image}")
+    try:
+        resolution = float(meta["resolution"])
+        ox, oy, oyaw = (float(v) for v in meta["origin"])
+        occupied, free = float(meta.get("occupied_thresh", 0.65)), float(meta.get("free_thresh", 0.196))
+    except (TypeError, ValueError):
+        raise MapError(f"{path}: resolution, origin [x, y, yaw] and thresholds must be numbers") from None
+    if not resolution > 0:
+        raise MapError(f"{path}: resolution must be positive")
+    if abs(oyaw) > 1e-6:
+        raise MapError(f"{path}: a map origin rotated by {math.degrees(oyaw):.1f}° is not supported")
+    p = pixels.astype(float) / 255.0
+    p = p if meta.get("negate", 0) else 1.0 - p
+    cells = np.where(p > occupied, 100, np.where(p < free, 0, -1)).astype(np.int8)
+    return cells[::-1].copy(), resolution, (ox, oy)          # image row 0 is the top (highest y)

@@ -43,7 +43,7 @@ class MatchField:
     """A finished view of a grid for matching: probabilities with unknown counted as free, a
     blurred copy for the Gauss–Newton refinement, and both padded so lookups never fall out."""
 
-    def __init__(self, grid: ProbabilityGrid, blur_sigma_cells: float, pad: int = 2):
+    def __init__(self, grid: ProbabilityGrid, blur_sigma_cells: float, pad: int = 24):
         p = grid.probability().astype(np.float32)
         floor = np.float32(grid.config.min_probability)
         p[~grid.known] = floor
@@ -115,11 +115,17 @@ def correlative_search(field: MatchField, points: np.ndarray, prior: np.ndarray,
     dx, dy = dx.ravel(), dy.ravel()
     penalty = c.prior_distance_weight * (np.hypot(dx, dy) + 0.1 * np.abs(angles[:, None] - prior[2]))
     h, w = field.smooth.shape
-    step_cells = np.column_stack([np.rint(dy / field.res), np.rint(dx / field.res)]).astype(np.int64)
-    base = np.stack([field.cells(transform(np.array([prior[0], prior[1], a]), points)) for a in angles])
-    r = np.clip(base[:, None, :, 0] + step_cells[None, :, None, 0], 0, h - 1)    # angle × offset × point
-    cc = np.clip(base[:, None, :, 1] + step_cells[None, :, None, 1], 0, w - 1)
-    scores = field.smooth[r, cc].mean(axis=2) - penalty
+    shift = (np.rint(dy / field.res) * w + np.rint(dx / field.res)).astype(np.int64)
+    flat = field.smooth.ravel()
+    scores = np.empty((len(angles), len(shift)))
+    for k, a in enumerate(angles):
+        rc = field.cells(transform(np.array([prior[0], prior[1], a]), points))
+        # Points whose shifted cells could leave the grid read the floor (the field's border is
+        # `pad` cells of floor, wider than any window the SLAM asks for).
+        inside = (rc[:, 0] >= steps) & (rc[:, 0] < h - steps) & (rc[:, 1] >= steps) & (rc[:, 1] < w - steps)
+        idx = rc[inside, 0] * w + rc[inside, 1]
+        scores[k] = (flat[idx[None, :] + shift[:, None]].sum(axis=1) + (~inside).sum() * field.floor) / len(points)
+    scores -= penalty
     a, i = np.unravel_index(int(np.argmax(scores)), scores.shape)
     best, best_score = np.array([prior[0] + dx[i], prior[1] + dy[i], angles[a]]), float(scores[a, i])
     return best, best_score
@@ -232,39 +238,49 @@ class BranchAndBound:
     Level h of the precomputation holds, per cell, the maximum probability over the 2^h × 2^h
     block of cells starting there; the mean of those maxima over a scan's points bounds the score
     of every translation in the block, so whole blocks are discarded at once (Hess et al. §V-B).
+    Probabilities are kept in bytes (1/255 steps: the bound stays exact on them) on grids padded
+    with the floor wide enough that a point's shifted cells never leave them.
     """
 
-    def __init__(self, field: MatchField, depth: int):
-        self.field, self.depth = field, depth
-        self.levels = [field.p]
+    def __init__(self, field: MatchField, depth: int, window_cells: int):
+        self.field, self.depth, self.window_cells = field, depth, window_cells
+        self.margin = window_cells + (1 << (depth - 1))
+        self.pad = 2 * self.margin
+        self.floor = int(round(field.floor * 255))
+        base = np.pad(np.rint(field.p * 255).astype(np.uint8), self.pad, constant_values=self.floor)
+        self.origin = field.origin - self.pad * field.res
+        self.shape = base.shape
+        levels = [base]
         for h in range(1, depth):
-            prev, k = self.levels[-1], 1 << (h - 1)
-            pad = np.pad(prev, ((0, k), (0, k)), constant_values=field.floor)
-            m = np.maximum(pad[:-k or None, :], pad[k:, :])
-            self.levels.append(np.maximum(m[:, :-k or None], m[:, k:]))
+            prev, k = levels[-1], 1 << (h - 1)
+            pad = np.pad(prev, ((0, k), (0, k)), constant_values=self.floor)
+            m = np.maximum(pad[:-k, :], pad[k:, :])
+            levels.append(np.maximum(m[:, :-k], m[:, k:]))
+        self.levels = [lvl.ravel() for lvl in levels]
 
     def search(self, points: np.ndarray, center: np.ndarray, linear_window: float, angular_window: float,
                min_score: float) -> tuple[np.ndarray, float] | None:
         f = self.field
         if len(points) == 0:
             return None
+        w_cells = min(int(math.ceil(linear_window / f.res)), self.window_cells)
         reach = float(np.hypot(points[:, 0], points[:, 1]).max())
         # Angular step: the farthest point moves by about one cell (Hess et al. eq. 7).
         step = math.acos(max(-1.0, 1 - (f.res ** 2) / (2 * max(reach, f.res) ** 2)))
         n_ang = int(math.ceil(angular_window / step))
         angles = center[2] + np.arange(-n_ang, n_ang + 1) * step
-        w_cells = int(math.ceil(linear_window / f.res))
-        base = [f.cells(transform(np.array([center[0], center[1], a]), points)) for a in angles]
+        self.n = len(points)
+        self.scans = [self._scan(transform(np.array([center[0], center[1], a]), points)) for a in angles]
         top = self.depth - 1
         offs = np.arange(-w_cells, w_cells + 1, 1 << top)
         dr, dc = (g.ravel() for g in np.meshgrid(offs, offs, indexing="ij"))
-        tops = np.stack([self._bounds(top, cells, dr, dc) for cells in base])      # angle × block
+        tops = np.stack([self._bounds(top, a, dr, dc) for a in range(len(angles))])      # angle × block
         self.best, self.best_score = None, min_score
         for flat in np.argsort(-tops, axis=None, kind="stable"):   # best-first over all angles
             a, i = divmod(int(flat), len(dr))
             if tops[a, i] <= self.best_score:
                 break
-            self._descend(top, base[a], dr[i:i + 1], dc[i:i + 1], tops[a, i:i + 1], a, w_cells)
+            self._descend(top, a, dr[i:i + 1], dc[i:i + 1], tops[a, i:i + 1], w_cells)
         if self.best is None:
             return None
         a, dr, dc = self.best
@@ -275,18 +291,24 @@ class BranchAndBound:
         pose = np.array([center[0] + dc * f.res, center[1] + dr * f.res, angles[a]])
         return pose, self.best_score
 
-    def _bounds(self, level: int, cells: np.ndarray, dr: np.ndarray, dc: np.ndarray) -> np.ndarray:
-        """Score bound of each translation (dr, dc) (cells) at ``level``. Indices are clipped into
-        the grid: the border is floor-valued at level 0, and at higher levels a clipped read is the
-        maximum over a block that holds the inside part of the true one, so still a bound."""
-        grid = self.levels[level]
-        h, w = grid.shape
-        r = np.clip(cells[None, :, 0] + dr[:, None], 0, h - 1)
-        c = np.clip(cells[None, :, 1] + dc[:, None], 0, w - 1)
-        return grid[r, c].mean(axis=1)
+    def _scan(self, xy: np.ndarray) -> tuple[np.ndarray, int]:
+        """Flat cell indices of the points that can reach the grid, and how many cannot (those
+        read the floor wherever the window shifts them)."""
+        rc = np.floor((xy[:, ::-1] - self.origin[::-1]) / self.field.res).astype(np.int64)
+        h, w = self.shape
+        m = self.margin
+        inside = (rc[:, 0] >= m) & (rc[:, 0] < h - m) & (rc[:, 1] >= m) & (rc[:, 1] < w - m)
+        return rc[inside, 0] * w + rc[inside, 1], int((~inside).sum())
 
-    def _descend(self, level: int, cells: np.ndarray, dr: np.ndarray, dc: np.ndarray, scores: np.ndarray,
-                 angle: int, w_cells: int) -> None:
+    def _bounds(self, level: int, angle: int, dr: np.ndarray, dc: np.ndarray) -> np.ndarray:
+        """Score bound of each translation (dr, dc) (cells) at ``level`` for the scan at ``angle``."""
+        idx, outside = self.scans[angle]
+        shift = dr * self.shape[1] + dc
+        total = self.levels[level][idx[None, :] + shift[:, None]].sum(axis=1, dtype=np.int64)
+        return (total + outside * self.floor) / (255.0 * self.n)
+
+    def _descend(self, level: int, angle: int, dr: np.ndarray, dc: np.ndarray, scores: np.ndarray,
+                 w_cells: int) -> None:
         for i in np.argsort(-scores, kind="stable"):
             if scores[i] <= self.best_score:
                 return                      # sorted: nothing after this can win either
@@ -298,4 +320,4 @@ class BranchAndBound:
             cc = dc[i] + np.array([0, half, 0, half])
             keep = (cr <= w_cells) & (cc <= w_cells)
             cr, cc = cr[keep], cc[keep]
-            self._descend(level - 1, cells, cr, cc, self._bounds(level - 1, cells, cr, cc), angle, w_cells)
+            self._descend(level - 1, angle, cr, cc, self._bounds(level - 1, angle, cr, cc), w_cells)

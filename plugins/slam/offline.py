@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from sojourn.plugins.slam.mapfile import write_map, write_tum
+from sojourn.plugins.slam.mapfile import write_map
 from sojourn.plugins.slam.pose_graph import between
 from sojourn.plugins.slam.slam import Slam2D, SlamConfig
 from sojourn.plugins.slam.sources import PoseTrack, carmen_scans, mcap_scans, mcap_topics, read_odometry
@@ -66,7 +66,7 @@ def run(path: str | Path, outdir: str | Path, config: SlamConfig | None = None, 
     stamps, poses = slam.trajectory()
     grid = slam.build_map()
     outdir.mkdir(parents=True, exist_ok=True)
-    write_tum(outdir / "trajectory.tum", stamps, poses)
+    write_trajectory(outdir / "trajectory.tum", stamps, poses)
     write_map(outdir / "map", grid.to_occupancy(), grid.res, tuple(grid.origin))
     truth = ground_truth(path, truth_key)
     plot(outdir / "map.png", grid, poses, _truth_in_map(truth, stamps) if truth is not None else None)
@@ -78,6 +78,14 @@ def run(path: str | Path, outdir: str | Path, config: SlamConfig | None = None, 
                **stats, "map_cells": list(grid.shape), "map_resolution": grid.res}
     (outdir / "summary.yaml").write_text(yaml.safe_dump(summary, sort_keys=False))
     return summary
+
+
+def write_trajectory(path: Path, stamps: np.ndarray, poses: np.ndarray) -> None:
+    """Planar poses as a TUM file (the evaluator's format: ``sojourn eval``, evo read it)."""
+    from sojourn.plugins.evaluator import Trajectory
+
+    q = np.column_stack([np.zeros((len(poses), 2)), np.sin(poses[:, 2] / 2), np.cos(poses[:, 2] / 2)])
+    Trajectory.from_arrays(stamps, poses[:, :2], q, frame="map", name="slam").to_tum(path)
 
 
 def _truth_in_map(truth: PoseTrack, stamps: np.ndarray) -> np.ndarray:

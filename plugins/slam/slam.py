@@ -93,6 +93,7 @@ class Slam2D:
         self.nodes: list[Node] = []
         self.stats = Stats()
         self.verifier = Verifier(c.loop_closure)
+        self._closed_at: dict[int, int] = {}          # submap index → node of its last closure
 
     # -- the algorithm -------------------------------------------------------------------------
     def add_scan(self, stamp: int, scan: Scan, odom: np.ndarray | None) -> AddResult:
@@ -180,15 +181,21 @@ class Slam2D:
             return 0
         gap = lc.min_node_gap or self.config.submaps.scans_per_submap
         poses = self.graph.poses()
-        accepted = []
+        near = []
         for submap in self.submaps.all:
             if not submap.finished or node - submap.nodes[-1] < gap:
                 continue
-            if np.hypot(*(poses[submap.nodes, :2] - poses[node, :2]).T).min() > lc.search_radius:
+            if node - self._closed_at.get(submap.index, -lc.cooldown - 1) <= lc.cooldown:
                 continue
-            candidate = self._match_submap(node, submap, poses)
+            distance = np.hypot(*(poses[submap.nodes, :2] - poses[node, :2]).T).min()
+            if distance <= lc.search_radius:
+                near.append((distance, submap.index))
+        accepted = []
+        for _, index in sorted(near)[:lc.max_submaps]:
+            candidate = self._match_submap(node, self.submaps.all[index], poses)
             if candidate is not None:
                 accepted += self.verifier.offer(candidate)
+                self._closed_at.update({c.submap: node for c in accepted})
         for c in accepted:
             self.graph.add_loop(c.submap_node, c.node, c.relative, c.covariance)
             self.stats.extra.setdefault("loop_scores", []).append(round(c.score, 3))
@@ -205,7 +212,8 @@ class Slam2D:
         # The submap's grid is in the local frame: the scan's estimated pose in that frame.
         guess = compose(submap.origin_local, between(origin, here))
         self.stats.loop_searches += 1
-        bnb = submap.branch_and_bound(c.local.blur_sigma, lc.depth)
+        bnb = submap.branch_and_bound(c.local.blur_sigma, lc.depth,
+                                      int(math.ceil(lc.linear_window / c.submaps.grid.resolution)))
         found = bnb.search(self.nodes[node].loop_points, guess, lc.linear_window, lc.angular_window, lc.threshold)
         if found is None:
             return None
@@ -217,7 +225,7 @@ class Slam2D:
         hits = voxel_filter(self.nodes[node].scan.hits, c.scan.voxel_size)
         pose, cov = refine(submap.field(c.local.blur_sigma), hits, coarse, coarse, c.local)
         relative = between(submap.origin_local, pose)           # node in the submap's first node
-        return Candidate(submap.origin_node, node, relative, _in_frame(cov, pose[2]), score,
+        return Candidate(submap.index, submap.origin_node, node, relative, _in_frame(cov, pose[2]), score,
                          correction(origin, here, relative))
 
     def _solve_loops(self) -> None:

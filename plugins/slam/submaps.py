@@ -52,10 +52,11 @@ class Submap:
             self._field, self._field_blur = MatchField(self.grid, blur_sigma), blur_sigma
         return self._field
 
-    def branch_and_bound(self, blur_sigma: float, depth: int) -> BranchAndBound:
+    def branch_and_bound(self, blur_sigma: float, depth: int, window_cells: int) -> BranchAndBound:
         """The loop-closure search structure, built once the submap is finished."""
-        if self._bnb is None or self._bnb.depth != depth:
-            self._bnb = BranchAndBound(self.field(blur_sigma), depth)
+        b = self._bnb
+        if b is None or b.depth != depth or b.window_cells < window_cells:
+            self._bnb = BranchAndBound(self.field(blur_sigma), depth, window_cells)
         return self._bnb
 
 
