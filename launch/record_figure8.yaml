@@ -24,7 +24,9 @@ args:
   laps: 1
   pose: ground_truth            # or odom: steer by the wheel odometry
   world: default                # the packaged rock field, or a world YAML of yours
-  camera_hz: 2                  # depth and stereo camera rate (sim time)
+  camera_hz: 2                  # stereo camera rate (sim time)
+  depth_hz: 2                   # depth camera rate (sim time)
+  record: ["**"]                # what the recorder takes (key expressions in the namespace)
 plugins:
   - name: sim
     plugin: sim
@@ -45,7 +47,7 @@ plugins:
     params: {world: "${world}"}
   - name: depth_camera
     plugin: depth_camera
-    params: {world: "${world}", rate_hz: "${camera_hz}"}
+    params: {world: "${world}", rate_hz: "${depth_hz}"}
   - name: stereo_camera
     plugin: stereo_camera
     params: {world: "${world}", rate_hz: "${camera_hz}"}
@@ -64,4 +66,4 @@ plugins:
     remap: {pose: "${pose}"}
   - name: recorder
     plugin: recorder
-    params: {output: "${out}"}  # all topics (the recorder's default: **)
+    params: {output: "${out}", topics: "${record}"}

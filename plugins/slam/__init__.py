@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
+from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, Field
@@ -55,18 +57,25 @@ class Slam(Plugin):
     class Params(BaseModel):
         slam: SlamConfig = Field(default_factory=SlamConfig, description="the algorithm's settings (slam.py)")
         map_frame: str = "map"
+        odometry: Literal["tf", "topic"] = Field("tf", description="where the odometry prior comes from: TF "
+                                                 "(odom_frame → base_frame at each scan's stamp) or the `odom` "
+                                                 "input (Odometry messages, interpolated at the scan's stamp)")
         odom_frame: str = Field("odom", description="frame of the odometry prior: `odom` (wheels) or the "
                                 "visual odometry's")
+        odom_wait_s: float = Field(2.0, ge=0, description="topic odometry: a scan waits up to this long (its "
+                               "own clock) for odometry past its stamp, then goes in without (a gap)")
         base_frame: str = "base_link"
         publish_tf: bool = Field(True, description="broadcast map → odom_frame")
         map_period_s: float = Field(2.0, ge=0, description="wall seconds between map publications at least "
                                     "(a map goes out only after a scan was added)")
         occupied_threshold: float = Field(0.65, gt=0, lt=1, description="P(occupied) above which map_binary "
                                           "marks a cell occupied")
+        save_to: str = Field("", description="a folder: on stop, the map (map.pgm + map.yaml, map_server "
+                             "format; map.png) and the trajectory (trajectory.tum) go there")
         tf_timeout_s: float = Field(0.2, ge=0, description="wall time to wait for the odometry at a scan's stamp")
 
     # A scan arriving while the last one is matched waits; beyond two the oldest go (logged).
-    inputs = {"scan": Input(LaserScan, queue=2)}
+    inputs = {"scan": Input(LaserScan, queue=2), "odom": Input(Odometry, queue=200)}
     outputs = {"map": Output(OccupancyGrid), "map_binary": Output(OccupancyGrid),
                "pose": Output(Odometry), "path": Output(Path)}
 
@@ -75,6 +84,37 @@ class Slam(Plugin):
         self.mounts: dict[str, np.ndarray] = {}
         self.last_map_wall = -math.inf
         self.warned_gap = False
+        self.odom_samples: deque = deque(maxlen=5000)      # (stamp, x, y, θ) of the odom input
+        self.waiting: deque = deque(maxlen=50)             # scans waiting for the odometry to pass them
+
+    def on_stop(self) -> None:
+        self.drain(force_before=2 ** 63 - 1)
+        if self.params.save_to and self.slam.nodes:
+            from pathlib import Path
+
+            from sojourn.plugins.slam.offline import write_outputs
+
+            write_outputs(self.slam, Path(self.params.save_to))
+            s = self.slam.stats
+            self.log.info("saved the map and trajectory to %s: %d scans added, %d loop closures",
+                          self.params.save_to, s.scans_added, s.loop_closures)
+
+    def on_odom(self, msg: Odometry) -> None:
+        if self.params.odometry != "topic":
+            return
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        stamp = msg.header.stamp or self.now()
+        if self.odom_samples and stamp <= self.odom_samples[-1][0]:
+            return                                         # out of order or repeated: ignored
+        self.odom_samples.append((stamp, p.x, p.y, yaw_from_quat(np.array([q.x, q.y, q.z, q.w]))))
+        self.drain()
+
+    def drain(self, force_before: int | None = None) -> None:
+        """Process the waiting scans the odometry has passed (or that waited too long)."""
+        newest = self.odom_samples[-1][0] if self.odom_samples else -1
+        while self.waiting and (self.waiting[0][0] <= newest or
+                                (force_before is not None and self.waiting[0][0] < force_before)):
+            self.process(*self.waiting.popleft())
 
     def on_scan(self, msg: LaserScan) -> None:
         p = self.params
@@ -83,6 +123,13 @@ class Slam(Plugin):
         if mount is None:
             return
         scan = Scan.from_ranges(msg.ranges, msg.bearings(), p.slam.scan, mount, msg.range_min, msg.range_max)
+        if p.odometry == "tf":
+            self.process(stamp, scan)
+            return
+        self.waiting.append((stamp, scan))
+        self.drain(force_before=stamp - int(p.odom_wait_s * 1e9))
+
+    def process(self, stamp: int, scan: Scan) -> None:
         odom = self.odometry(stamp)
         result = self.slam.add_scan(stamp, scan, odom)
         self.send(stamp, odom, result)
@@ -101,15 +148,31 @@ class Slam(Plugin):
     def odometry(self, stamp: int) -> np.ndarray | None:
         p = self.params
         try:
-            pose = planar(self.tf.lookup(p.odom_frame, p.base_frame, stamp, timeout_s=p.tf_timeout_s))
-        except TransformError as e:
+            if p.odometry == "topic":
+                pose = self.odometry_from_topic(stamp)
+            else:
+                pose = planar(self.tf.lookup(p.odom_frame, p.base_frame, stamp, timeout_s=p.tf_timeout_s))
+        except (TransformError, LookupError) as e:
             if not self.warned_gap:
-                self.log.warning("no odometry (%s → %s) at a scan's stamp: matching alone places the rover "
-                                 "until it returns (said once): %s", p.odom_frame, p.base_frame, e)
+                self.log.warning("no odometry at a scan's stamp: matching alone places the rover until it "
+                                 "returns (said once): %s", e)
                 self.warned_gap = True
             return None
         self.warned_gap = False
         return pose
+
+    def odometry_from_topic(self, stamp: int) -> np.ndarray:
+        samples = self.odom_samples
+        if not samples or stamp < samples[0][0] or stamp > samples[-1][0]:
+            raise LookupError(f"the odom input has no samples around {stamp * 1e-9:.3f} s")
+        stamps = np.fromiter((s[0] for s in samples), dtype=np.int64, count=len(samples))
+        j = int(np.searchsorted(stamps, stamp))
+        if stamps[j] == stamp:
+            return np.array(samples[j][1:])
+        (t0, *a), (t1, *b) = samples[j - 1], samples[j]
+        u = (stamp - t0) / (t1 - t0)
+        turn = math.atan2(math.sin(b[2] - a[2]), math.cos(b[2] - a[2]))
+        return np.array([a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1]), a[2] + u * turn])
 
     def send(self, stamp: int, odom: np.ndarray | None, result: AddResult) -> None:
         p = self.params

@@ -63,13 +63,7 @@ def run(path: str | Path, outdir: str | Path, config: SlamConfig | None = None, 
     if first is None:
         raise ValueError(f"{path}: no scans")
     wall = time.perf_counter() - t0
-    stamps, poses = slam.trajectory()
-    grid = slam.build_map()
-    outdir.mkdir(parents=True, exist_ok=True)
-    write_trajectory(outdir / "trajectory.tum", stamps, poses)
-    write_map(outdir / "map", grid.to_occupancy(), grid.res, tuple(grid.origin))
-    truth = ground_truth(path, truth_key)
-    plot(outdir / "map.png", grid, poses, _truth_in_map(truth, stamps) if truth is not None else None)
+    grid = write_outputs(slam, outdir, ground_truth(path, truth_key))
     duration = (last - first) * 1e-9
     stats = asdict(slam.stats)
     stats.pop("extra")
@@ -78,6 +72,17 @@ def run(path: str | Path, outdir: str | Path, config: SlamConfig | None = None, 
                **stats, "map_cells": list(grid.shape), "map_resolution": grid.res}
     (outdir / "summary.yaml").write_text(yaml.safe_dump(summary, sort_keys=False))
     return summary
+
+
+def write_outputs(slam: Slam2D, outdir: Path, truth: PoseTrack | None = None):
+    """trajectory.tum, map.pgm + map.yaml and map.png (with the truth, if given) of a SLAM run."""
+    stamps, poses = slam.trajectory()
+    grid = slam.build_map()
+    outdir.mkdir(parents=True, exist_ok=True)
+    write_trajectory(outdir / "trajectory.tum", stamps, poses)
+    write_map(outdir / "map", grid.to_occupancy(), grid.res, tuple(grid.origin))
+    plot(outdir / "map.png", grid, poses, _truth_in_map(truth, stamps) if truth is not None else None)
+    return grid
 
 
 def write_trajectory(path: Path, stamps: np.ndarray, poses: np.ndarray) -> None:

@@ -105,7 +105,6 @@ def mcap_scans(path: str | Path, config: ScanConfig, scan_key: str | None = None
     from sojourn.core.recording import read_messages
     from sojourn.core.tf import insert
     from sojourn.core.tf_buffer import TransformBuffer
-    from sojourn.core.transforms import yaw_from_quat
 
     topics = mcap_topics(path)
     scan_key = pick_topic(topics, "sojourn/LaserScan", "/scan", "scan", scan_key)
@@ -120,15 +119,25 @@ def mcap_scans(path: str | Path, config: ScanConfig, scan_key: str | None = None
         else:
             insert(buffer, msg, static=True)
     track = PoseTrack(np.array([o[0] for o in odom], dtype=np.int64), np.array([o[1:] for o in odom]).reshape(-1, 3))
-    mounts: dict[str, np.ndarray] = {}
     for stamp, msg in sorted(scans, key=lambda s: s[0]):
-        frame = msg.header.frame_id or base_frame
-        if frame not in mounts:
-            tf = buffer.lookup(base_frame, frame) if frame != base_frame else None
-            mounts[frame] = np.zeros(3) if tf is None else \
-                np.array([tf.translation[0], tf.translation[1], yaw_from_quat(tf.rotation)])
-        scan = Scan.from_ranges(msg.ranges, msg.bearings(), config, mounts[frame], msg.range_min, msg.range_max)
+        mount = sensor_planar(buffer, msg.header.frame_id, base_frame)
+        scan = Scan.from_ranges(msg.ranges, msg.bearings(), config, mount, msg.range_min, msg.range_max)
         yield ScanRecord(stamp, scan, track.at(stamp))
+
+
+def sensor_planar(buffer, frame: str, base_frame: str = "base_link") -> np.ndarray:
+    """A sensor's planar pose (x, y, θ) in the base frame from a buffer of static transforms;
+    the identity for a scan already in the base frame. A ValueError names a missing transform."""
+    from sojourn.core.tf_buffer import TransformError
+    from sojourn.core.transforms import yaw_from_quat
+
+    if not frame or frame == base_frame:
+        return np.zeros(3)
+    try:
+        tf = buffer.lookup(base_frame, frame)
+    except TransformError as e:
+        raise ValueError(f"no static transform {base_frame} ← {frame} in the recording: {e}") from None
+    return np.array([tf.translation[0], tf.translation[1], yaw_from_quat(tf.rotation)])
 
 
 # -- CARMEN ------------------------------------------------------------------------------------------
