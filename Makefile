@@ -17,23 +17,33 @@ $(STAMP): pyproject.toml scripts/ensure-debs
 	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[test]'
 	@touch $(STAMP)
 
-# The figure-eight through the rock field with every sensor on, in the fast profile (4x the
-# thesis's speed and turn rate, physics unpaced, cameras at 1 Hz): a few minutes here. The full
-# profile is `sojourn launch launch/record_figure8.yaml`.
+# The whole mission (launch/mission.yaml): the figure-eight through the rock field with every
+# sensor on, in lockstep, visual odometry and the RGB-D scan made live, and the SLAM on LiDAR +
+# visual odometry mapping as the rover drives; then the error report and every sensor combination
+# on the recording. Fast profile: 4x the thesis's speed and turn rate (0.2 m/s, 0.2 rad/s), which
+# keeps it within about 10 minutes here; the thesis's own is `sojourn launch launch/mission.yaml`.
 demo: $(STAMP)
-	@mkdir -p runs/demo
-	@echo "demo: driving the figure-eight (fast profile: 0.2 m/s, cameras at 1 Hz); the follower ends the run"
-	$(BIN)/sojourn launch launch/record_figure8.yaml --for 600 --arg rtf=0 --arg speed=0.2 \
-		--arg max_turn=0.2 --arg camera_hz=1 --arg out=runs/demo/figure8.mcap
-	$(BIN)/sojourn info runs/demo/figure8.mcap
-	$(BIN)/python -m sojourn.plugins.mars_world.plot runs/demo/figure8.mcap -o runs/demo/figure8.png
-	@echo "results: runs/demo/figure8.mcap (open it in Foxglove, or sojourn replay it) and runs/demo/figure8.png"
+	@rm -rf runs/demo && mkdir -p runs/demo
+	@echo "demo: the mission, fast profile (0.2 m/s, 0.2 rad/s; the thesis drove at 0.05): the rover drives the"
+	@echo "demo: figure-eight with every sensor on, live SLAM on LiDAR + visual odometry; the follower ends the run"
+	$(BIN)/sojourn launch launch/mission.yaml --for 1500 --arg speed=0.2 --arg max_turn=0.2 \
+		--arg out=runs/demo/mission.mcap --arg maps=runs/demo/slam
+	$(BIN)/sojourn info runs/demo/mission.mcap
+	$(BIN)/sojourn eval runs/demo/mission.mcap --estimate rover/slam/pose --estimate rover/stereo/odom \
+		--estimate rover/odom --anchor estimate --map runs/demo/slam/map.yaml -o runs/demo/report
+	$(BIN)/sojourn experiment table runs/demo/mission.mcap -o runs/demo/experiments
+	@echo "results in runs/demo/:"
+	@echo "  mission.mcap        the recording (open it in Foxglove, or sojourn replay it)"
+	@echo "  slam/               the live SLAM's map (map.pgm + map.yaml, map_server format; map.png) and trajectory.tum"
+	@echo "  report/report.md    position error of the live SLAM pose, the visual odometry and the odometer"
+	@echo "  experiments/table.md  every sensor combination on this recording (the thesis's Table 7.10)"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
 	$(BIN)/python bench/bus.py
+	$(BIN)/python bench/slam.py
 
 schemas: $(STAMP)
 	$(BIN)/sojourn schemas export
