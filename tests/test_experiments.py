@@ -1,0 +1,109 @@
+"""`sojourn experiment`: every combination and the loop-closure search, on a recording of the
+planar corridor world written here (ground truth, two odometries, a wide and a narrow scanner)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from conftest import sojourn
+from planar_world import World, compose, drifting_odometry, loop_path
+from sojourn.core.recording import McapRecorder
+from sojourn.core.tf import to_msg
+from sojourn.core.transforms import RigidTransform
+from sojourn.plugins.evaluator.experiments import derive, sweep, sweep_markdown, table_markdown, table_rows
+from sojourn.plugins.slam.slam import SlamConfig
+from sojourn.schemas import Header, LaserScan, Odometry, Pose, Quaternion, TFMessage, Vector3
+from sojourn.schemas.nav import PoseWithCovariance
+
+NS = 100_000_000           # a scan every 0.1 s
+WIDE = np.linspace(-math.pi / 2, math.pi / 2, 361)
+NARROW = np.linspace(-math.pi / 4, math.pi / 4, 181)
+
+
+def odometry_msg(stamp: int, frame: str, p) -> Odometry:
+    pose = Pose(position=Vector3(x=float(p[0]), y=float(p[1])), orientation=Quaternion.from_yaw(float(p[2])))
+    return Odometry(header=Header(stamp=stamp, frame_id=frame), child_frame_id="base_link",
+                    pose=PoseWithCovariance(pose=pose))
+
+
+def scan_msg(stamp: int, frame: str, beams: np.ndarray, ranges: np.ndarray, range_max: float) -> LaserScan:
+    return LaserScan(header=Header(stamp=stamp, frame_id=frame), angle_min=float(beams[0]), angle_max=float(beams[-1]),
+                     angle_increment=float(beams[1] - beams[0]), range_min=0.1, range_max=range_max,
+                     ranges=ranges.astype(np.float32))
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    """1.25 laps: a LiDAR-like scan and a narrow, short 'RGB-D' one; a drifting wheel odometry
+    and a better 'visual' one (the keys a mission recording has)."""
+    path = tmp_path_factory.mktemp("exp") / "corridor.mcap"
+    world, rng = World(1), np.random.default_rng(1)
+    truth = loop_path(520, laps=1.25)
+    wheel = drifting_odometry(truth, 0.012, 1.02)
+    visual = drifting_odometry(truth, 0.003, 1.005)
+    mount = np.array([0.2, 0.0, 0.0])
+    with McapRecorder(path) as rec:
+        rec.write("r/tf_static", TFMessage(transforms=[to_msg("base_link", "laser", 0, RigidTransform.from_pose2d(*mount))]), 0)
+        for i, (t, w, v) in enumerate(zip(truth, wheel, visual)):
+            stamp = (i + 1) * NS
+            rec.write("r/ground_truth", odometry_msg(stamp, "world", t), stamp)
+            rec.write("r/odom", odometry_msg(stamp, "odom", w), stamp)
+            rec.write("r/stereo/odom", odometry_msg(stamp, "visual_odom", v), stamp)
+            sensor = compose(t, mount)
+            wide = world.cast(sensor[:2], WIDE + sensor[2], 8.0) + rng.normal(0, 0.03, len(WIDE))
+            rec.write("r/scan", scan_msg(stamp, "laser", WIDE, wide, 8.0), stamp)
+            narrow = world.cast(t[:2], NARROW + t[2], 6.0) + rng.normal(0, 0.03, len(NARROW))
+            rec.write("r/rgbd_scan", scan_msg(stamp, "base_link", NARROW, narrow, 6.0), stamp)
+    return path
+
+
+def test_every_combination_runs_and_the_slam_beats_the_odometer(recording):
+    streams = derive(recording)
+    assert set(streams.scans) == {"lidar", "rgbd"} and set(streams.odometry) == {"wheel", "visual"}
+    assert any("as recorded" in n for n in streams.notes)
+    rows = table_rows(streams, SlamConfig())
+    assert len(rows) == 6
+    means = [r.report.norm.mean for r in rows]
+    assert means == sorted(means)                       # best to worst, as Table 7.10
+    alone = {r.odom: r.report.norm.mean for r in rows if r.scan is None}
+    assert alone["wheel"] > alone["visual"] > 0.1
+    for r in rows:
+        if r.scan:
+            # Every SLAM run beats the drifting odometer; the LiDAR ones beat the odometry they used.
+            # (The narrow scanner can lose to the good odometry along this corridor, as the thesis's
+            # RGB-D did.)
+            assert r.report.norm.mean < alone["wheel"], r.name
+            if r.scan == "lidar":
+                assert r.report.norm.mean < alone[r.odom], r.name
+            assert r.info["added"] > 100
+    md = table_markdown(rows)
+    assert "| LiDAR and visual odometry |" in md and "0.2348" in md and "4.0421" in md   # the thesis beside
+
+
+def test_the_sweep_fills_its_grid_and_picks_the_least_mean_plus_sigma(recording):
+    streams = derive(recording)
+    values = sweep(streams, "lidar", "wheel", [0.5, 1.0], [3.0], SlamConfig())
+    assert values.shape == (2, 1, 2) and np.all(values > 0)
+    # A threshold no match reaches closes no loop: the error can only be worse than with closures.
+    assert values[1, 0, 0] > values[0, 0, 0]
+    text, best = sweep_markdown(values, [0.5, 1.0], [3.0])
+    assert best == (0.5, 3.0) and "threshold 0.5" in text and "radius 3 m" in text
+
+
+def test_experiment_table_command_writes_the_tables_and_plots(recording, tmp_path):
+    out = tmp_path / "out"
+    r = sojourn("experiment", "table", str(recording), "-o", str(out), timeout=300)
+    assert r.returncode == 0, r.stdout
+    assert "LiDAR and odometer" in r.stdout
+    table = (out / "table.md").read_text()
+    assert "| # | Combination | x̄ [m] | σ [m] | improvement x̄ [m]" in table
+    assert table.count("| x̄ |") == 6                    # the per-axis tables, one per row
+    results = json.loads((out / "results.json").read_text())
+    assert {x["combination"] for x in results} >= {"LiDAR and odometer", "Odometer", "Visual odometry"}
+    assert (out / "lidar_and_odometer_trajectory.png").stat().st_size > 10_000
+    bad = sojourn("experiment", "table", str(recording), "-o", str(out), "--set", "loop_closure.radius=3")
+    assert bad.returncode == 1 and "loop_closure.radius" in bad.stdout
