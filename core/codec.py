@@ -50,7 +50,8 @@ def encode(msg: Message) -> bytes:
     parts = [_PREFIX.pack(MAGIC, VERSION, len(name), len(head), len(fields)), name, head, fields,
              _PADS[-(_PREFIX.size + len(name) + len(head) + len(fields)) % _ALIGN]]
     for arr in arrays:
-        parts.append(memoryview(arr).cast("B") if arr.ndim else arr.tobytes())
+        # memoryview cannot cast a view with a zero in its shape (an empty N×3 cloud): no bytes then.
+        parts.append(memoryview(arr).cast("B") if arr.ndim and arr.size else arr.tobytes())
         parts.append(_PADS[-arr.nbytes % _ALIGN])
     return b"".join(parts)
 

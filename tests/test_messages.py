@@ -35,6 +35,7 @@ def samples() -> list[Message]:
         m.OccupancyGrid(header=h, info=m.MapMetaData(resolution=0.05, width=4, height=3),
                         data=np.array([[-1, 0, 50, 100]] * 3, dtype=np.int8)),
         m.Path(header=h, poses=[m.PoseStamped(header=h)] * 4),
+        m.PointCloud(header=h, points=np.zeros((0, 3), np.float32)),      # an all-sky frame: no points
     ]
 
 
