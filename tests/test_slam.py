@@ -191,12 +191,15 @@ plugins:
     params: {speed: 2.0, scan_hz: 10}
   - name: slam
     plugin: slam
-    params: {map_period_s: 0.5, slam: {motion_filter: {distance: 0.3}}}
+    params: {map_period_s: 0.5, odometry: ODOMETRY, save_to: SAVE, slam: {motion_filter: {distance: 0.3}}}
 """
 
 
-def test_slam_plugin_maps_live_and_publishes_pose_path_and_map_to_odom(tmp_path, namespace, port):
-    proc = start("launch", str(run_file(tmp_path, namespace, port, LAUNCH)))
+@pytest.mark.parametrize("odometry", ["tf", "topic"])
+def test_slam_plugin_maps_live_and_publishes_pose_path_and_map_to_odom(tmp_path, namespace, port, odometry):
+    saved = tmp_path / "saved"
+    body = LAUNCH.replace("ODOMETRY", odometry).replace("SAVE", str(saved))
+    proc = start("launch", str(run_file(tmp_path, namespace, port, body)))
     session = None
     try:
         session = joined(port, namespace, "tf", "rover", "slam")
@@ -230,3 +233,7 @@ def test_slam_plugin_maps_live_and_publishes_pose_path_and_map_to_odom(tmp_path,
             session.close()
         out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
     assert "Traceback" not in out, out
+    # On stop the map and the trajectory were saved, and they load back.
+    occ, res, _ = read_map(saved / "map.yaml")
+    assert res == 0.05 and (occ == 100).any() and (saved / "map.png").exists()
+    assert len(np.loadtxt(saved / "trajectory.tum")) >= 10
