@@ -44,10 +44,11 @@ def test_remote_plugin_on_an_agent_with_node_list_hosts_and_kill(tmp_path, names
             plugin: fixture_plugins:Crasher
             params: {{after_s: 2.0, code: 7}}
             host: mast
+          - {{name: talker, plugin: fixture_plugins:Logger, host: mast}}
         """)
     launcher = spawn(*SOJOURN, "launch", str(f))
     try:
-        session = joined(port, namespace, "scanner", "relay", "crash")
+        session = joined(port, namespace, "scanner", "relay")  # crash may be gone by then
         relayed = Collector(session, f"{namespace}/relayed/scan", LaserScan)
         wait_for(lambda: len(relayed) >= 5, timeout=10, what="scans relayed from the agent's scanner")
         out = sojourn("node", "list", "--connect", f"tcp/127.0.0.1:{port}", "-n", namespace).stdout
@@ -61,7 +62,7 @@ def test_remote_plugin_on_an_agent_with_node_list_hosts_and_kill(tmp_path, names
         agent_text = agent.stop()
     assert launcher.proc.returncode == 1, text  # the crash fails the run
     assert re.search(r"scanner@mast\s+synthetic_scan\s+exit 0", text), text
-    assert "[crash@mast]" in text  # the remote plugin's own output reaches the launcher
+    assert re.search(r"\[talker@mast\] INFO tick \d+", text), text  # a remote plugin's output reaches the launcher
     assert f"{namespace}/scanner exit 0" in agent_text, agent_text
 
 
