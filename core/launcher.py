@@ -219,10 +219,16 @@ class Launcher:
 
     def _reconcile(self, host: str) -> None:
         """After a lost link: the exits the agent reported meanwhile never arrived; ask for them."""
-        rows = []
-        for reply in self.session.get(bus.agent_key(host, "list"), timeout=2.0):
-            if reply.ok is not None:
-                rows = json.loads(reply.ok.payload.to_string())
+        rows = None
+        for _ in range(5):   # a link that just came back may drop the first query: no answer is no news
+            for reply in self.session.get(bus.agent_key(host, "list"), timeout=2.0):
+                if reply.ok is not None:
+                    rows = json.loads(reply.ok.payload.to_string())
+            if rows is not None:
+                break
+        if rows is None:
+            self.say(f"host {host!r} is back but does not answer for its plugins yet; they are taken to run on")
+            return
         known = {(r["namespace"], r["name"], r["pid"]): r["status"] for r in rows}
         for c in self.children:
             p = c.proc
