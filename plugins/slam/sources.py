@@ -78,8 +78,10 @@ def pick_topic(topics: dict[str, str], type_name: str, prefer_suffix: str, what:
     if len(of_type) == 1:
         return of_type[0]
     preferred = [k for k in of_type if k.endswith(prefer_suffix)]
-    if len(preferred) == 1:
-        return preferred[0]
+    # rover/odom over rover/stereo/odom: the shallowest key with the suffix, if it is alone there.
+    shallowest = [k for k in preferred if k.count("/") == min((p.count("/") for p in preferred), default=0)]
+    if len(shallowest) == 1:
+        return shallowest[0]
     raise ValueError(f"cannot tell which {what} topic to use ({of_type or 'none'}): name one")
 
 
