@@ -32,7 +32,7 @@ class LoopClosureConfig(Settings):
     linear_window: float = Field(1.5, gt=0, description="± m around the estimate the search covers: the drift "
                                  "a closure can correct")
     angular_window: float = Field(math.radians(20), gt=0, description="± rad the search covers")
-    every: int = Field(3, ge=1, description="search on every n-th added scan (Cartographer's sampling ratio)")
+    every: int = Field(2, ge=1, description="search on every n-th added scan (Cartographer's sampling ratio)")
     min_node_gap: int = Field(0, ge=0, description="only submaps whose newest scan is this many scans older; "
                               "0 means one submap's worth (scans_per_submap), so closures are revisits")
     max_submaps: int = Field(2, ge=1, description="a search tries at most this many finished submaps, the "

@@ -59,6 +59,8 @@ class PoseGraph:
         self.loops: list[tuple[int, int, int]] = []   # (from node, to node, factor index)
         self._pending = gtsam.NonlinearFactorGraph()
         self._pending_values = gtsam.Values()
+        self._poses = np.zeros((0, 3))
+        self._stale = False
 
     def odometry_covariance(self, delta: np.ndarray) -> np.ndarray:
         c = self.config
@@ -91,10 +93,12 @@ class PoseGraph:
     def remove_loop(self, k: int) -> None:
         a, b, index = self.loops.pop(k)
         self.isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), [index])
-        self.estimate = self.isam.calculateEstimate()
+        self._refresh()
 
     def loop_error(self, k: int) -> float:
         """Whitened error (in σ, before the robust loss) of loop closure ``k`` at the estimate."""
+        if self._stale:
+            self._refresh()
         return _whitened_norm(self.isam.getFactorsUnsafe().at(self.loops[k][2]), self.estimate)
 
     def update(self, extra_iterations: int = 0) -> None:
@@ -110,7 +114,23 @@ class PoseGraph:
             self.isam.update()
         self._pending = gtsam.NonlinearFactorGraph()
         self._pending_values = gtsam.Values()
+        # Reading the whole estimate costs O(nodes): after a loop closure, when everything may have
+        # moved; otherwise only the newest node, and the others are read when asked for all.
+        if extra_iterations:
+            self._refresh()
+        elif self.size:
+            newest = self.size - 1
+            pose = array(self.isam.calculateEstimatePose2(newest))
+            if len(self._poses) == newest:
+                self._poses = np.vstack([self._poses, pose])
+            else:
+                self._poses[newest] = pose
+            self._stale = True
+
+    def _refresh(self) -> None:
         self.estimate = self.isam.calculateEstimate()
+        self._poses = np.array([array(self.estimate.atPose2(i)) for i in range(self.size)]).reshape(-1, 3)
+        self._stale = False
 
     def marginal_covariance(self, i: int) -> np.ndarray:
         """3×3 covariance of node i's (x, y, θ) in its own frame; zeros before the first node."""
@@ -122,10 +142,15 @@ class PoseGraph:
             return np.zeros((3, 3))
 
     def pose(self, i: int) -> np.ndarray:
-        return array(self.estimate.atPose2(i))
+        """Node i's pose: exact for the newest node and after a loop closure; for older nodes
+        since, as of then (iSAM2 moves them by little more than its relinearisation threshold)."""
+        return self._poses[i].copy()
 
-    def poses(self) -> np.ndarray:
-        return np.array([self.pose(i) for i in range(self.size)]).reshape(-1, 3)
+    def poses(self, exact: bool = False) -> np.ndarray:
+        """All nodes' poses (N×3); ``exact`` reads the whole current estimate (O(N))."""
+        if exact and self._stale:
+            self._refresh()
+        return self._poses.copy()
 
 
 def _whitened_norm(factor, values: gtsam.Values) -> float:

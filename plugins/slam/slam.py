@@ -252,11 +252,11 @@ class Slam2D:
 
     def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
         """Stamps (ns) and optimised poses of the scans added."""
-        return np.array([n.stamp for n in self.nodes], dtype=np.int64), self.graph.poses()
+        return np.array([n.stamp for n in self.nodes], dtype=np.int64), self.graph.poses(exact=True)
 
     def build_map(self) -> ProbabilityGrid:
         """The map in ``map``: the submaps, each moved by its first node's optimised pose."""
-        poses = self.graph.poses()
+        poses = self.graph.poses(exact=True)
         corrections = [compose(poses[s.origin_node], between(s.origin_local, np.zeros(3)))
                        for s in self.submaps.all]
         return assemble(self.submaps.all, corrections, self.config.map).cropped()
