@@ -86,6 +86,7 @@ class Slam(Plugin):
         self.warned_gap = False
         self.odom_samples: deque = deque(maxlen=5000)      # (stamp, x, y, θ) of the odom input
         self.waiting: deque = deque(maxlen=50)             # scans waiting for the odometry to pass them
+        self.waiting_dropped = 0
 
     def on_stop(self) -> None:
         self.drain(force_before=2 ** 63 - 1)
@@ -126,6 +127,11 @@ class Slam(Plugin):
         if p.odometry == "tf":
             self.process(stamp, scan)
             return
+        if len(self.waiting) == self.waiting.maxlen:
+            self.waiting_dropped += 1
+            if self.waiting_dropped in (1, 10, 100) or self.waiting_dropped % 1000 == 0:
+                self.log.warning("%d scans dropped unmatched: the odometry lags more than %d scans behind",
+                                 self.waiting_dropped, self.waiting.maxlen)
         self.waiting.append((stamp, scan))
         self.drain(force_before=stamp - int(p.odom_wait_s * 1e9))
 
