@@ -3,8 +3,9 @@
 ``Slam2D.add_scan`` is the whole algorithm, top to bottom:
 
     motion filter → local SLAM (correlative search, Gauss–Newton refinement against the older
-    active submap) → pose-graph node with matcher and odometry factors → submap insertion →
-    loop closure (branch and bound against finished submaps nearby, refinement, robust factor,
+    active submap) → pose-graph node (the matcher's factor; the odometry's for a scan that could
+    not be matched) → submap insertion → loop closure (branch and bound against the nearest
+    finished submaps, checks against ambiguity and disagreement, refinement, robust factor,
     re-solve, removal of closures that still disagree)
 
 Frames: ``local`` is local SLAM's frame, in which the submaps are built; ``map`` is the
