@@ -32,7 +32,7 @@ plugins:
       topics: [tf, tf_static, odom, ground_truth, scan, rgbd_scan, obstacles]   # replay makes the clock
       queue: 20000              # bursts outpace the writer for a while; keep everything
   - name: replay
-    plugin: sojourn.plugins.pointcloud_to_scan.replay:Replay
+    plugin: replay
     clock: wall
     required: true              # the run ends when the recording has been replayed
     params:

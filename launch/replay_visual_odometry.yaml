@@ -34,7 +34,7 @@ plugins:
       topics: [tf, tf_static, odom, ground_truth, stereo/odom]   # not the images: 170 kB a pair
       queue: 20000
   - name: replay
-    plugin: sojourn.plugins.pointcloud_to_scan.replay:Replay      # `sojourn replay` as a node
+    plugin: replay      # `sojourn replay` as a node
     clock: wall
     required: true              # the run ends when the recording has been replayed
     params:
