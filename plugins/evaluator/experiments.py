@@ -13,7 +13,6 @@ optimised one of the scans it added, at the end of the run.
 
 from __future__ import annotations
 
-import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -26,7 +25,7 @@ from sojourn.plugins.evaluator.metrics import Report, evaluate
 from sojourn.plugins.evaluator.trajectory import Trajectory
 from sojourn.plugins.slam.scan import Scan
 from sojourn.plugins.slam.slam import Slam2D, SlamConfig
-from sojourn.plugins.slam.sources import PoseTrack, ScanRecord
+from sojourn.plugins.slam.sources import PoseTrack
 
 #: The thesis's Table 7.10 (mean and σ of ‖P_err‖, m), for the rows we reproduce.
 THESIS = {("lidar", "visual"): (0.2348, 0.1188), ("lidar", "wheel"): (0.2627, 0.1368),
@@ -46,8 +45,7 @@ class Streams:
 
 
 def planar_trajectory(track: PoseTrack, name: str) -> Trajectory:
-    q = np.column_stack([np.zeros((len(track), 2)), np.sin(track.theta / 2), np.cos(track.theta / 2)])
-    return Trajectory.from_arrays(track.stamps, track.xy, q, name=name)
+    return Trajectory.from_planar(track.stamps, np.column_stack([track.xy, track.theta]), name=name)
 
 
 # -- deriving the inputs -------------------------------------------------------------------------
@@ -59,7 +57,7 @@ def derive(path: str | Path, config: SlamConfig | None = None, namespace: str | 
     from sojourn.core.recording import read_messages
     from sojourn.core.tf import insert
     from sojourn.core.tf_buffer import TransformBuffer
-    from sojourn.plugins.slam.sources import mcap_topics, sensor_planar
+    from sojourn.plugins.slam.sources import mcap_topics, planar_pose, sensor_planar
 
     config = config or SlamConfig()
     topics = mcap_topics(path)
@@ -96,7 +94,7 @@ def derive(path: str | Path, config: SlamConfig | None = None, namespace: str | 
         elif key == keys["ground_truth"]:
             gt.append((stamp, msg))
         elif key == keys["odom"]:
-            wheel.append((stamp, *_planar_pose(msg)))
+            wheel.append((stamp, *planar_pose(msg)))
         elif key == keys["scan"]:
             mount = sensor_planar(buffer, msg.header.frame_id, "base_link")
             lidar.append((stamp, Scan.from_ranges(msg.ranges, msg.bearings(), config.scan, mount,
@@ -108,7 +106,7 @@ def derive(path: str | Path, config: SlamConfig | None = None, namespace: str | 
                                                           sensor_planar(buffer, msg.header.frame_id, "base_link"),
                                                           msg.range_min, msg.range_max)))
         elif key == keys["stereo/odom"]:
-            recorded_visual.append((stamp, *_planar_pose(msg)))
+            recorded_visual.append((stamp, *planar_pose(msg)))
         else:
             visual.add(key.rsplit("/", 2)[-2:], stamp, msg, buffer)
     truth = Trajectory.from_arrays(
@@ -134,11 +132,6 @@ def derive(path: str | Path, config: SlamConfig | None = None, namespace: str | 
     return Streams(truth, odometry, scans, notes)
 
 
-def _planar_pose(msg) -> tuple[float, float, float]:
-    p, q = msg.pose.pose.position, msg.pose.pose.orientation
-    return p.x, p.y, math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
-
-
 def _track(rows: list[tuple[int, float, float, float]]) -> PoseTrack:
     rows.sort(key=lambda r: r[0])
     return PoseTrack(np.array([r[0] for r in rows], dtype=np.int64), np.array([r[1:] for r in rows]).reshape(-1, 3))
@@ -158,18 +151,14 @@ class RgbdScans:
         self.seconds = 0.0
 
     def add(self, stamp: int, msg, buffer) -> None:
-        from sojourn.plugins.pointcloud_to_scan import finite, transform
-        from sojourn.plugins.pointcloud_to_scan.downsample import downsample
-        from sojourn.plugins.pointcloud_to_scan.ground import remove_ground
+        from sojourn.plugins.pointcloud_to_scan import obstacle_points
         from sojourn.plugins.pointcloud_to_scan.projection import project, to_scan
-        from sojourn.plugins.pointcloud_to_scan.roi import crop
         from sojourn.schemas import Header
 
         t = time.perf_counter()
         p = self.p
-        points = transform(finite(msg.points), buffer.lookup(p.base_frame, msg.header.frame_id))
-        points, _ = remove_ground(points, p.ground, self.ground_rng)
-        points = downsample(crop(points, p.roi), p.downsample, self.sample_rng)
+        points = obstacle_points(msg.points, buffer.lookup(p.base_frame, msg.header.frame_id), p,
+                               self.ground_rng, self.sample_rng)
         scan = to_scan(project(points, p.scan), p.scan, Header(stamp=stamp, frame_id=p.base_frame))
         self.scans.append((stamp, Scan.from_ranges(scan.ranges, scan.bearings(), self.config.scan, np.zeros(3),
                                                    scan.range_min, scan.range_max)))
@@ -241,8 +230,7 @@ def slam_on(streams: Streams, scan: str, odom: str, config: SlamConfig) -> tuple
     stamps, poses = slam.trajectory()
     if len(stamps) < 2:
         raise ValueError(f"the SLAM on {scan} + {odom} added {len(stamps)} scans: nothing to evaluate")
-    q = np.column_stack([np.zeros((len(poses), 2)), np.sin(poses[:, 2] / 2), np.cos(poses[:, 2] / 2)])
-    est = Trajectory.from_arrays(stamps, poses[:, :2], q, frame="map", name=f"{SCAN_NAMES[scan]} + {ODOM_NAMES[odom]}")
+    est = Trajectory.from_planar(stamps, poses, frame="map", name=f"{SCAN_NAMES[scan]} + {ODOM_NAMES[odom]}")
     info = {"added": len(stamps), "loop_closures": slam.stats.loop_closures, "seconds": wall,
             "map": slam.build_map()}
     return est, info

@@ -69,6 +69,13 @@ class Trajectory:
             raise TrajectoryError(f"{self.name or 'trajectory'}: stamps are not strictly increasing")
 
     @classmethod
+    def from_planar(cls, stamps, poses, frame: str = "", name: str = "") -> "Trajectory":
+        """From planar poses (N×3: x, y, θ), z = 0, the heading as a yaw quaternion."""
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        q = np.column_stack([np.zeros((len(poses), 2)), np.sin(poses[:, 2] / 2), np.cos(poses[:, 2] / 2)])
+        return cls.from_arrays(stamps, poses[:, :2], q, frame=frame, name=name)
+
+    @classmethod
     def from_arrays(cls, stamps, positions, orientations=None, frame: str = "", name: str = "") -> "Trajectory":
         """Sorted by stamp; of repeated stamps the first pose is kept; positions may be (N, 2)
         (z = 0); orientations default to identity and are normalised. Non-finite poses raise."""

@@ -27,7 +27,7 @@ from sojourn.plugins.pointcloud_to_scan.projection import ScanConfig, project, t
 from sojourn.plugins.pointcloud_to_scan.roi import RoiConfig, crop
 from sojourn.schemas import Header, LaserScan, PointCloud
 
-__all__ = ["DownsampleConfig", "GroundConfig", "PointCloudToScan", "RoiConfig", "ScanConfig", "finite",
+__all__ = ["DownsampleConfig", "obstacle_points", "GroundConfig", "PointCloudToScan", "RoiConfig", "ScanConfig", "finite",
            "transform"]
 
 
@@ -42,6 +42,16 @@ def transform(points: np.ndarray, target_from_source: RigidTransform) -> np.ndar
     """Points (N×3 float32) from the source frame into the target frame, in float32."""
     m = target_from_source.as_matrix().astype(np.float32)
     return points @ m[:3, :3].T + m[:3, 3]
+
+
+def obstacle_points(points: np.ndarray, base_from_cloud: RigidTransform, p: "PointCloudToScan.Params",
+                  ground_rng: np.random.Generator, sample_rng: np.random.Generator) -> np.ndarray:
+    """The stages, top to bottom: the cloud (its own frame) → the obstacle points in base_frame
+    (ground removed, inside the ROI, down-sampled). ``project`` and ``to_scan`` make the scan."""
+    points = transform(finite(points), base_from_cloud)
+    points, _ = remove_ground(points, p.ground, ground_rng)
+    points = crop(points, p.roi)
+    return downsample(points, p.downsample, sample_rng)
 
 
 class PointCloudToScan(Plugin):
@@ -74,13 +84,10 @@ class PointCloudToScan(Plugin):
         base_from_cloud = self.lookup(msg.header)
         if base_from_cloud is None:
             return
-        points = transform(finite(msg.points), base_from_cloud)
-        points, _ = remove_ground(points, p.ground, self.ground_rng)
-        points = crop(points, p.roi)
-        points = downsample(points, p.downsample, self.sample_rng)
+        points = obstacle_points(msg.points, base_from_cloud, p, self.ground_rng, self.sample_rng)
         header = Header(stamp=msg.header.stamp, frame_id=p.base_frame)
         self.publish("rgbd_scan", to_scan(project(points, p.scan), p.scan, header))
-        if p.publish_cloud and len(points):  # (the codec cannot encode an empty N×3 array)
+        if p.publish_cloud and len(points):  # an empty cloud shows nothing
             self.publish("obstacles", PointCloud(header=header, points=points))
 
     def lookup(self, header: Header) -> RigidTransform | None:

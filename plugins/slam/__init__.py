@@ -21,18 +21,15 @@ from pydantic import BaseModel, Field
 from sojourn.core.plugin import Input, Output, Plugin
 from sojourn.core.tf import to_msg
 from sojourn.core.tf_buffer import TransformError
-from sojourn.core.transforms import RigidTransform, yaw_from_quat
+from sojourn.core.transforms import RigidTransform
 from sojourn.plugins.slam.grid import ProbabilityGrid
 from sojourn.plugins.slam.scan import Scan
+from sojourn.plugins.slam.sources import PoseTrack, planar, planar_pose
 from sojourn.plugins.slam.slam import AddResult, Slam2D, SlamConfig
 from sojourn.schemas import Header, LaserScan, Odometry, OccupancyGrid, Path, Pose, PoseStamped, Quaternion, Vector3
 from sojourn.schemas.nav import MapMetaData, PoseWithCovariance
 
 __all__ = ["Slam", "Slam2D", "SlamConfig", "occupancy_grid"]
-
-
-def planar(tf: RigidTransform) -> np.ndarray:
-    return np.array([tf.translation[0], tf.translation[1], yaw_from_quat(tf.rotation)])
 
 
 def pose_msg(p: np.ndarray) -> Pose:
@@ -103,11 +100,10 @@ class Slam(Plugin):
     def on_odom(self, msg: Odometry) -> None:
         if self.params.odometry != "topic":
             return
-        p, q = msg.pose.pose.position, msg.pose.pose.orientation
         stamp = msg.header.stamp or self.now()
         if self.odom_samples and stamp <= self.odom_samples[-1][0]:
             return                                         # out of order or repeated: ignored
-        self.odom_samples.append((stamp, p.x, p.y, yaw_from_quat(np.array([q.x, q.y, q.z, q.w]))))
+        self.odom_samples.append((stamp, *planar_pose(msg)))
         self.drain()
 
     def drain(self, force_before: int | None = None) -> None:
@@ -168,17 +164,11 @@ class Slam(Plugin):
         return pose
 
     def odometry_from_topic(self, stamp: int) -> np.ndarray:
-        samples = self.odom_samples
-        if not samples or stamp < samples[0][0] or stamp > samples[-1][0]:
+        rows = np.array(self.odom_samples).reshape(-1, 4)
+        pose = PoseTrack(rows[:, 0].astype(np.int64), rows[:, 1:], max_gap_s=1e6).at(stamp)  # any gap: as the stream has it
+        if pose is None:
             raise LookupError(f"the odom input has no samples around {stamp * 1e-9:.3f} s")
-        stamps = np.fromiter((s[0] for s in samples), dtype=np.int64, count=len(samples))
-        j = int(np.searchsorted(stamps, stamp))
-        if stamps[j] == stamp:
-            return np.array(samples[j][1:])
-        (t0, *a), (t1, *b) = samples[j - 1], samples[j]
-        u = (stamp - t0) / (t1 - t0)
-        turn = math.atan2(math.sin(b[2] - a[2]), math.cos(b[2] - a[2]))
-        return np.array([a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1]), a[2] + u * turn])
+        return pose
 
     def send(self, stamp: int, odom: np.ndarray | None, result: AddResult) -> None:
         p = self.params

@@ -89,8 +89,7 @@ def write_trajectory(path: Path, stamps: np.ndarray, poses: np.ndarray) -> None:
     """Planar poses as a TUM file (the evaluator's format: ``sojourn eval``, evo read it)."""
     from sojourn.plugins.evaluator import Trajectory
 
-    q = np.column_stack([np.zeros((len(poses), 2)), np.sin(poses[:, 2] / 2), np.cos(poses[:, 2] / 2)])
-    Trajectory.from_arrays(stamps, poses[:, :2], q, frame="map", name="slam").to_tum(path)
+    Trajectory.from_planar(stamps, poses, frame="map", name="slam").to_tum(path)
 
 
 def _truth_in_map(truth: PoseTrack, stamps: np.ndarray) -> np.ndarray:

@@ -54,8 +54,19 @@ class PoseTrack:
         return np.array([xy[0], xy[1], self.theta[i] + t * (self.theta[j] - self.theta[i])])
 
 
-def _yaw(q) -> float:
-    return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+def planar(tf) -> np.ndarray:
+    """A RigidTransform's planar part: (x, y, yaw)."""
+    from sojourn.core.transforms import yaw_from_quat
+
+    return np.array([tf.translation[0], tf.translation[1], yaw_from_quat(tf.rotation)])
+
+
+def planar_pose(msg) -> tuple[float, float, float]:
+    """(x, y, yaw) of an Odometry message's pose."""
+    from sojourn.core.transforms import yaw_from_quat
+
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    return p.x, p.y, yaw_from_quat(np.array([q.x, q.y, q.z, q.w]))
 
 
 # -- MCAP ------------------------------------------------------------------------------------------
@@ -85,16 +96,11 @@ def pick_topic(topics: dict[str, str], type_name: str, prefer_suffix: str, what:
     raise ValueError(f"cannot tell which {what} topic to use ({of_type or 'none'}): name one")
 
 
-def _pose_of(msg) -> tuple[float, float, float]:
-    p = msg.pose.pose
-    return p.position.x, p.position.y, _yaw(p.orientation)
-
-
 def read_odometry(path: str | Path, key: str) -> PoseTrack:
     """The planar poses of the Odometry messages on ``key`` (the ground truth, say), by stamp."""
     from sojourn.core.recording import read_messages
 
-    samples = [(msg.header.stamp or t, *_pose_of(msg)) for _, _, t, msg in read_messages(path, [key])]
+    samples = [(msg.header.stamp or t, *planar_pose(msg)) for _, _, t, msg in read_messages(path, [key])]
     data = np.array(samples, dtype=np.float64).reshape(-1, 4)
     return PoseTrack(np.array([s[0] for s in samples], dtype=np.int64), data[:, 1:])
 
@@ -117,7 +123,7 @@ def mcap_scans(path: str | Path, config: ScanConfig, scan_key: str | None = None
         if key == scan_key:
             scans.append((msg.header.stamp or log_time, msg))
         elif key == odom_key:
-            odom.append((msg.header.stamp or log_time, *_pose_of(msg)))
+            odom.append((msg.header.stamp or log_time, *planar_pose(msg)))
         else:
             insert(buffer, msg, static=True)
     track = PoseTrack(np.array([o[0] for o in odom], dtype=np.int64), np.array([o[1:] for o in odom]).reshape(-1, 3))
@@ -131,15 +137,13 @@ def sensor_planar(buffer, frame: str, base_frame: str = "base_link") -> np.ndarr
     """A sensor's planar pose (x, y, θ) in the base frame from a buffer of static transforms;
     the identity for a scan already in the base frame. A ValueError names a missing transform."""
     from sojourn.core.tf_buffer import TransformError
-    from sojourn.core.transforms import yaw_from_quat
 
     if not frame or frame == base_frame:
         return np.zeros(3)
     try:
-        tf = buffer.lookup(base_frame, frame)
+        return planar(buffer.lookup(base_frame, frame))
     except TransformError as e:
         raise ValueError(f"no static transform {base_frame} ← {frame} in the recording: {e}") from None
-    return np.array([tf.translation[0], tf.translation[1], yaw_from_quat(tf.rotation)])
 
 
 # -- CARMEN ------------------------------------------------------------------------------------------
@@ -176,7 +180,7 @@ def _carmen_line(f: list[str], config: ScanConfig) -> ScanRecord:
         angles = -math.pi / 2 + step * np.arange(n)
         stamp_s = float(rest[-1])
     else:
-        start, fov, res = float(f[2]), float(f[3]), float(f[4])
+        start, res = float(f[2]), float(f[4])            # f[3], the field of view, follows from them
         n = int(f[8])
         ranges = np.array(f[9:9 + n], dtype=float)
         m = int(f[9 + n])
@@ -184,7 +188,6 @@ def _carmen_line(f: list[str], config: ScanConfig) -> ScanRecord:
         laser, robot = np.array(rest[0:3], float), np.array(rest[3:6], float)
         angles = start + res * np.arange(n)
         stamp_s = float(rest[-1])
-        del fov
     if len(ranges) != n:
         raise ValueError(f"{n} readings announced, {len(ranges)} found")
     mount = between(robot, laser)       # the laser's pose on the robot
