@@ -28,6 +28,7 @@ from typing import Any, Callable, Iterable, Iterator
 
 import zenoh
 import zstandard
+from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message as McapMessage, Metadata, Schema
@@ -62,6 +63,41 @@ def _library() -> str:
 
 # -- writing -----------------------------------------------------------------------------------
 
+class _PackedChunkIndexes:
+    """The writer's chunk indexes as the bytes they will be in the summary.
+
+    mcap's Writer keeps one ChunkIndex object per chunk until ``finish()`` (~1.6 kB each with 20
+    channels), so an hour's recording flushed every second grows its recorder by tens of MiB;
+    packed, a chunk costs its ~10 bytes per channel. The writer only appends to this list and
+    iterates it once to write the summary."""
+
+    def __init__(self) -> None:
+        self._data = bytearray()
+
+    def append(self, index: Any) -> None:
+        builder = RecordBuilder()
+        index.write(builder)
+        self._data += builder.end()
+
+    def __iter__(self) -> Iterator["_PackedChunkIndexes"]:
+        yield self
+
+    def write(self, builder: RecordBuilder) -> None:
+        builder.write(self._data)
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+
+def _pack_chunk_indexes(writer: Writer) -> None:
+    # The attribute is private to mcap's Writer; a version without it keeps its own list.
+    attr = "_Writer__chunk_indices"
+    if isinstance(getattr(writer, attr, None), list) and not getattr(writer, attr):
+        setattr(writer, attr, _PackedChunkIndexes())
+    else:
+        log.debug("mcap %s: chunk indexes not packed (the writer changed)", _pkg.version("mcap"))
+
+
 class McapRecorder:
     """Writes messages to an MCAP file. Thread-safe; ``close()`` (or ``with``) writes the summary.
 
@@ -88,6 +124,7 @@ class McapRecorder:
         except OSError as e:
             raise RecordingError(f"cannot create recording {self.path}: {e.strerror or e}") from None
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        _pack_chunk_indexes(self._writer)
         try:
             with self._lock, self._guard():
                 self._writer.start(library=_library())

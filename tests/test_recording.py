@@ -151,6 +151,42 @@ def test_summary_and_info(tmp_path):
     assert text.count("Topic: ") == len(written)
 
 
+def test_chunk_indexes_are_kept_packed_and_written_whole(tmp_path):
+    """An hour flushed every second is thousands of chunks: their indexes must cost bytes, not
+    objects, and the summary must still index every chunk exactly."""
+    import tracemalloc
+    from mcap.writer import Writer
+    path = tmp_path / "many.mcap"
+    keys = [f"robot/topic{i}" for i in range(20)]
+    n_chunks, t = 1500, T
+    tracemalloc.start()
+    try:
+        with McapRecorder(path, flush_period_s=3600) as rec:
+            for k in range(n_chunks):
+                for key in keys:
+                    t += 1000
+                    rec.write(key, Clock(clock=t), t)
+                if k == 100:
+                    base = tracemalloc.get_traced_memory()[0]
+                rec.flush()
+            per_chunk = (tracemalloc.get_traced_memory()[0] - base) / (n_chunks - 101)
+    finally:
+        tracemalloc.stop()
+    assert per_chunk < 600, per_chunk  # unpacked: ~1600 bytes per chunk with 20 channels
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary.statistics.chunk_count == n_chunks == len(summary.chunk_indexes)
+        assert all(len(ci.message_index_offsets) == len(keys) for ci in summary.chunk_indexes)
+        starts = [ci.message_start_time for ci in summary.chunk_indexes]
+        assert starts == sorted(starts) and starts[0] == T + 1000
+        # Reading through the index (not the stream) finds every message of one key.
+        got = [m.log_time for _, _, m in reader.iter_messages(topics=["robot/topic7"])]
+        assert len(got) == n_chunks and got[0] == T + 8000
+    assert isinstance(Writer(open(os.devnull, "wb")).__dict__.get("_Writer__chunk_indices"), list), \
+        "mcap's Writer no longer keeps its chunk indexes where the recorder packs them"
+
+
 def test_truncated_file_reads_to_last_chunk(tmp_path, caplog):
     path = tmp_path / "full.mcap"
     with McapRecorder(path, chunk_size=2_000) as rec:  # small chunks: many of them
