@@ -385,7 +385,9 @@ def cmd_schemas(a: argparse.Namespace) -> int:
 
 # -- parser ----------------------------------------------------------------------------------
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The whole CLI; with ``argv``, the installed packages' commands are imported only when
+    ``argv`` may name one (not for ``sojourn run ...``, which every plugin process is)."""
     p = argparse.ArgumentParser(prog="sojourn", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -481,7 +483,9 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("action", choices=["export", "check"])
     sc.add_argument("dir", nargs="?", default=str(Path(__file__).resolve().parents[1] / "schemas" / "json"))
     sc.set_defaults(func=cmd_schemas)
-    _plugin_commands(sub)
+    command = next((x for x in argv if not x.startswith("-")), None) if argv is not None else None
+    if command is None or command not in sub.choices:
+        _plugin_commands(sub)
     return p
 
 
@@ -500,7 +504,7 @@ def _plugin_commands(sub) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    a = build_parser().parse_args(argv)
+    a = build_parser(argv).parse_args(argv)
     a.namespace_given = any(x in ("-n", "--namespace") or x.startswith("--namespace=") for x in argv)
     return a.func(a)
 

@@ -7,13 +7,19 @@ fast one: every sample happens, at exactly its scheduled time, from the state of
 The handshake, over plain Zenoh (``@`` keys, which no ``**`` wildcard — so no recorder — sees):
 
 - A sampling node (:class:`SampleSchedule`) samples at every ``phase + k·period`` of sim time and
-  announces that schedule with a liveliness token ``<ns>/@lockstep/<node>/<period_ns>/<phase_ns>``.
-  The token goes when the node does, however it ends, so the stepper learns of a death at once.
+  announces that schedule with a liveliness token
+  ``<ns>/@lockstep/<node>/<period_ns>/<phase_ns>/<role>``. The token goes when the node does,
+  however it ends, so the stepper learns of a death at once.
 - After each sample it acknowledges the sample's stamp on ``<ns>/@lockstep/<node>`` (8 bytes,
   little-endian ns). It always does, so whether a run is in lockstep is the stepper's setting alone.
+  A node that leaves on purpose says so first (stamp ``-1``), so its going is no error.
+- The role says what ends a member's step. ``sample``: its acknowledgement (a sensor). ``command``:
+  a command stamped with that time reaching the stepper (a controller closing the loop through
+  other nodes, which the stepper reports with :meth:`LockstepGate.note_command`), so the command
+  computed from the state at ``t`` acts from ``t`` on, in every run — the PX4-SITL way of lockstep.
 - The stepper (:class:`LockstepGate`, used by the ``sim`` plugin) steps to the next due sample
   time of any announced node, publishes the clock (and its state) for that time, and waits until
-  every node due then has acknowledged it. A node that announces late is waited for from its
+  every node due then is done with it. A node that announces late is waited for from its
   announcement on; one whose token goes is dropped from the set with an error, and the run goes on.
   A wait longer than the timeout is logged as an error naming the late nodes, again at every
   further timeout; the stepper keeps waiting (a live node that is merely slow must not lose
@@ -40,14 +46,18 @@ if TYPE_CHECKING:
 
 PREFIX = "@lockstep"
 _ACK = struct.Struct("<q")
+_LEAVING = -1
+ROLES = ("sample", "command")
 
 
 def ack_key(namespace: str, node: str) -> str:
     return f"{namespace}/{PREFIX}/{node}"
 
 
-def schedule_key(namespace: str, node: str, period_ns: int, phase_ns: int) -> str:
-    return f"{namespace}/{PREFIX}/{node}/{period_ns}/{phase_ns}"
+def schedule_key(namespace: str, node: str, period_ns: int, phase_ns: int, role: str = "sample") -> str:
+    if role not in ROLES:
+        raise ValueError(f"a lockstep role is one of {ROLES}, not {role!r}")
+    return f"{namespace}/{PREFIX}/{node}/{period_ns}/{phase_ns}/{role}"
 
 
 def grid_floor(t_ns: int, period_ns: int, phase_ns: int) -> int:
@@ -65,12 +75,19 @@ class SampleSchedule:
     (counted in ``missed``); in lockstep none is, because the clock waits at each due time. The
     first sample is the first due time after the first Clock message; the schedule is announced
     on that message, so the stepper's messages are known to reach this node by then.
-    On wall time (no simulator to step) it is a plain timer stamped with the wall clock."""
+    On wall time (no simulator to step) it is a plain timer stamped with the wall clock.
 
-    def __init__(self, plugin: "Plugin", period_s: float, sample: Callable[[int], None], phase_s: float = 0.0):
+    ``commands=True`` makes it a commanding member: the stepper holds each due time until a command
+    stamped with it arrives (see the module doc), so ``sample`` may finish later, e.g. once the
+    state of that time has come in. ``close()`` leaves the handshake without an error."""
+
+    def __init__(self, plugin: "Plugin", period_s: float, sample: Callable[[int], None], phase_s: float = 0.0,
+                 commands: bool = False):
         if period_s <= 0:
             raise ValueError(f"a sample period must be positive, not {period_s}")
         self.plugin, self.sample = plugin, sample
+        self.role = "command" if commands else "sample"
+        self._token = self._ack = None
         self.period_ns, self.phase_ns = round(period_s * 1e9), round(phase_s * 1e9) % round(period_s * 1e9)
         self.last: int | None = None      # stamp of the latest sample taken (or the one before the first)
         self.taken = self.missed = 0
@@ -82,7 +99,6 @@ class SampleSchedule:
         # A lost acknowledgement would hold the stepper for good: never dropped on congestion.
         self._ack = session.declare_publisher(ack_key(ns, plugin.name), congestion_control=zenoh.CongestionControl.BLOCK)
         from sojourn.schemas import Clock
-        self._token = None
         # Keep-last 1: only the newest time matters; the clock is held at a due time in lockstep.
         plugin.subscribe(bus.resolve_key(ns, CLOCK_KEY), self._on_clock, type=Clock, queue=1)
 
@@ -95,7 +111,7 @@ class SampleSchedule:
             # Announced once the stepper's clock (and so its state, sent before it) reaches us: the
             # stepper waits only for times after it hears this, which are all after ``now``.
             self._token = self.plugin.session.liveliness().declare_token(
-                schedule_key(self.plugin.namespace, self.plugin.name, self.period_ns, self.phase_ns))
+                schedule_key(self.plugin.namespace, self.plugin.name, self.period_ns, self.phase_ns, self.role))
         if due <= self.last:
             return
         missed = (due - self.last) // self.period_ns - 1
@@ -111,13 +127,22 @@ class SampleSchedule:
         self.taken += 1
         self.sample(stamp)
 
+    def close(self) -> None:
+        """Leave the handshake on purpose (the stepper drops this node without an error)."""
+        if self._token is not None:
+            self._ack.put(_ACK.pack(_LEAVING))
+            self._token.undeclare()
+            self._token = None
+
 
 @dataclass
 class _Member:
     period_ns: int
     phase_ns: int
     since_ns: int         # due times after this are waited for
+    commands: bool = False
     acked_ns: int = -1
+    leaving: bool = False
 
     def due_after(self, t_ns: int) -> int:
         return grid_floor(max(t_ns, self.since_ns), self.period_ns, self.phase_ns) + self.period_ns
@@ -133,32 +158,38 @@ class LockstepGate:
     def __init__(self, session: zenoh.Session, namespace: str, log, now_ns: Callable[[], int],
                  timeout_s: float = 10.0):
         self.log, self.now_ns, self.timeout_s = log, now_ns, timeout_s
+        self.command_ns = -1      # stamp of the newest command the stepper has taken
         self.members: dict[str, _Member] = {}
         self.dropped: list[str] = []
         self._cond = threading.Condition()
         base = f"{namespace}/{PREFIX}"
         self._acks = session.declare_subscriber(f"{base}/*", self._on_ack)
-        self._tokens = session.liveliness().declare_subscriber(f"{base}/*/*/*", self._on_token, history=True)
+        self._tokens = session.liveliness().declare_subscriber(f"{base}/*/*/*/*", self._on_token, history=True)
 
     def _on_token(self, sample: zenoh.Sample) -> None:  # Zenoh thread
-        *_, node, period, phase = str(sample.key_expr).split("/")
+        *_, node, period, phase, role = str(sample.key_expr).split("/")
         with self._cond:
             if sample.kind == zenoh.SampleKind.DELETE:
-                if self.members.pop(node, None) is not None:
+                member = self.members.pop(node, None)
+                if member is not None and member.leaving:
+                    self.log.info("lockstep: %s left", node)
+                elif member is not None:
                     self.dropped.append(node)
                     self.log.error("lockstep: %s has gone (its process ended); dropped from the set, the run "
                                    "goes on without its samples", node)
             else:
                 try:
-                    member = _Member(int(period), int(phase), self.now_ns())
-                    if member.period_ns <= 0:
+                    member = _Member(int(period), int(phase), self.now_ns(), commands=role == "command")
+                    if member.period_ns <= 0 or role not in ROLES:
                         raise ValueError
                 except ValueError:
-                    self.log.error("lockstep: ignored %s: its period and phase %r, %r are not ns", node, period, phase)
+                    self.log.error("lockstep: ignored %s: period %r and phase %r (ns), role %r", node, period,
+                                   phase, role)
                     return
                 self.members[node] = member
-                self.log.info("lockstep: %s samples every %.3f s (phase %.3f s), waited for after t=%.3f s",
-                              node, member.period_ns / 1e9, member.phase_ns / 1e9, member.since_ns / 1e9)
+                self.log.info("lockstep: %s %s every %.3f s (phase %.3f s), waited for after t=%.3f s", node,
+                              "commands" if member.commands else "samples", member.period_ns / 1e9,
+                              member.phase_ns / 1e9, member.since_ns / 1e9)
             self._cond.notify_all()
 
     def _on_ack(self, sample: zenoh.Sample) -> None:  # Zenoh thread
@@ -170,8 +201,17 @@ class LockstepGate:
             return
         with self._cond:
             member = self.members.get(node)
-            if member is not None and stamp > member.acked_ns:
+            if member is not None and stamp == _LEAVING:
+                member.leaving = True
+            elif member is not None and stamp > member.acked_ns:
                 member.acked_ns = stamp
+                self._cond.notify_all()
+
+    def note_command(self, stamp_ns: int) -> None:
+        """The stepper has taken a command stamped ``stamp_ns`` (any thread)."""
+        with self._cond:
+            if stamp_ns > self.command_ns:
+                self.command_ns = stamp_ns
                 self._cond.notify_all()
 
     def wait_for_members(self, names: list[str], stop: threading.Event, beat: Callable[[], None]) -> bool:
@@ -205,13 +245,14 @@ class LockstepGate:
             due = [n for n, m in self.members.items() if m.is_due(stamp_ns)]
             while not stop.is_set():
                 late = [n for n in due if n in self.members and self.members[n].acked_ns < stamp_ns]
+                if self.command_ns < stamp_ns:
+                    late += [f"the command of {n}" for n in due if n in self.members and self.members[n].commands]
                 if not late:
                     return due
                 if time.monotonic() - last_log >= self.timeout_s:
                     last_log = time.monotonic()
-                    self.log.error("lockstep: LATE: %s has not acknowledged its sample at t=%.3f s after %.1f s "
-                                   "(still waiting; a node that ends is dropped)",
-                                   ", ".join(late), stamp_ns / 1e9, last_log - t0)
+                    self.log.error("lockstep: LATE: %s at t=%.3f s after %.1f s (still waiting; a node that ends "
+                                   "is dropped)", ", ".join(late), stamp_ns / 1e9, last_log - t0)
                 self._cond.wait(0.2)
         return due
 

@@ -34,7 +34,7 @@ plugins:
     params:
       real_time_factor: "${rtf}"
       lockstep: "${lockstep}"
-      lockstep_wait_for: [lidar, depth_camera, stereo_camera]   # in lockstep: started once these are up
+      lockstep_wait_for: [lidar, depth_camera, stereo_camera, follower]   # in lockstep: started once these are up
       world: "${world}"
       # Martian encoders: 1024 ticks per turn and wheel slip that grows on slopes and in turns
       # (bench/sim.py: metres of odometry error over the figure-eight, like the thesis's 4.04 m).

@@ -1,7 +1,7 @@
 """The standard sojourn message types. Importing this package registers them by name."""
 
 from sojourn.schemas.geometry import (
-    Pose, Pose2D, PoseStamped, Quaternion, TFMessage, Transform, TransformStamped, Twist, Vector3,
+    Pose, Pose2D, PoseStamped, Quaternion, TFMessage, Transform, TransformStamped, Twist, TwistStamped, Vector3,
 )
 from sojourn.schemas.nav import MapMetaData, OccupancyGrid, Odometry, Path, PoseWithCovariance, TwistWithCovariance
 from sojourn.schemas.sensor import CameraInfo, Image, JointState, LaserScan, PointCloud
@@ -11,5 +11,5 @@ __all__ = [
     "CameraInfo", "Clock", "Header", "Image", "JointState", "LaserScan", "Log", "MapMetaData",
     "OccupancyGrid", "Odometry", "Path", "PointCloud", "Pose", "Pose2D", "PoseStamped",
     "PoseWithCovariance", "Quaternion", "TFMessage", "Time", "Transform", "TransformStamped",
-    "Twist", "TwistWithCovariance", "Vector3",
+    "Twist", "TwistStamped", "TwistWithCovariance", "Vector3",
 ]

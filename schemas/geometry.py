@@ -63,6 +63,15 @@ class Twist(Message):
     angular: Vector3 = Field(default_factory=Vector3)
 
 
+class TwistStamped(Message):
+    """A velocity in ``header.frame_id`` at ``header.stamp``; cmd_vel, as in ROS 2 Jazzy's nav2.
+    The stamp says which state the command was computed from (a simulator in lockstep uses it)."""
+
+    __type_name__ = "sojourn/TwistStamped"
+    header: Header = Field(default_factory=Header)
+    twist: Twist = Field(default_factory=Twist)
+
+
 class Transform(Message):
     __type_name__ = "sojourn/Transform"
     translation: Vector3 = Field(default_factory=Vector3)

@@ -9,7 +9,7 @@ import numpy as np
 from conftest import Collector, joined, run_file, start, stop_launcher, wait_for
 from test_mars_world import TINY
 from sojourn.core import lockstep
-from sojourn.schemas import LaserScan, PoseStamped
+from sojourn.schemas import LaserScan, Odometry, PoseStamped
 
 LAUNCH = """
 sigint_timeout_s: 3
@@ -88,3 +88,68 @@ def test_lockstep_gives_a_slow_sensor_every_sample_and_two_runs_the_same_scans(t
     assert slow_again == slow
     for t in scans:
         np.testing.assert_array_equal(again[t], scans[t], err_msg=f"scan at {t / 1e9:.1f} s")
+
+
+CLOSED_LOOP = """
+sigint_timeout_s: 3
+clock: sim
+plugins:
+  - name: sim
+    plugin: sim
+    clock: wall
+    params:
+      real_time_factor: 0
+      lockstep: true
+      lockstep_wait_for: [follower, slow, probe]
+      lockstep_timeout_s: 5
+  - name: slow
+    plugin: fixture_plugins:SlowSampler
+    params: {{period_s: 0.05, delay_s: {delay}}}
+  - name: follower
+    plugin: path_follower
+    params: {{track: "{track}", speed: 0.3, max_turn_rate: 0.6, lookahead: 0.4, rate_hz: 10}}
+  - name: controller
+    plugin: rover_controller
+"""
+
+
+def drive(tmp_path, namespace, port, delay_s: float) -> dict[int, tuple[float, ...]]:
+    """The ground truth by stamp, up to sim time END_S, of a closed-loop drive along an arc."""
+    track = tmp_path / "arc.yaml"
+    track.write_text("frame: world\nwaypoints:\n" + "".join(
+        f"  - [{2 * np.sin(a):.4f}, {2 - 2 * np.cos(a):.4f}]\n" for a in np.linspace(0, 1.5, 12)))
+    proc = start("launch", str(run_file(tmp_path, namespace, port, CLOSED_LOOP.format(track=track, delay=delay_s))))
+    session = None
+    try:
+        session = joined(port, namespace, "sim")
+        truth = Collector(session, f"{namespace}/ground_truth", Odometry)
+        token = session.liveliness().declare_token(lockstep.schedule_key(namespace, "probe", 10**12, 0))
+        last = lambda: truth.items[-1].header.stamp if len(truth) else 0  # noqa: E731
+        wait_for(lambda: last() >= END_S * 1e9, timeout=60, what=f"the ground truth up to {END_S} s")
+        token.undeclare()
+    finally:
+        if session is not None:
+            session.close()
+        out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
+    assert "lockstep: follower commands every 0.100 s" in out, out
+    poses = {}
+    for m in truth.items:
+        if m.header.stamp <= END_S * 1e9:
+            p, q = m.pose.pose.position, m.pose.pose.orientation
+            poses[m.header.stamp] = (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
+    return poses
+
+
+def test_a_closed_loop_drive_in_lockstep_is_the_same_however_slow_the_run(tmp_path, namespace, port):
+    """Follower -> controller -> sim is in the handshake: each command, computed from the state of
+    its time, acts from that time on. A run slowed down by a sampler taking 40 ms of wall time
+    every 50 ms of sim time drives exactly the path of a run without the delay."""
+    fast = drive(tmp_path, namespace, port, 0.0)
+    slow = drive(tmp_path, namespace + "b", port, 0.04)
+    common = sorted(set(fast) & set(slow))
+    assert len(common) >= 0.9 * END_S * 50, (len(fast), len(slow))   # the 50 Hz ground truth, at least
+    start_x, end_x = fast[common[0]][0], fast[common[-1]][0]
+    assert end_x - start_x > 0.5 and fast[common[-1]][1] > 0.05, "the rover drove along the arc"
+    differ = [t for t in common if fast[t] != slow[t]]
+    assert not differ, f"{len(differ)} of {len(common)} poses differ, first at t={differ[0] / 1e9:.3f} s: " \
+                       f"{fast[differ[0]]} vs {slow[differ[0]]}"

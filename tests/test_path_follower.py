@@ -15,7 +15,7 @@ from sojourn.core import codec
 from sojourn.plugins.mars_world.world import Figure8, WorldConfig, clear_distance
 from sojourn.plugins.path_follower.pursuit import Track, pursue, pursuit_omega
 from sojourn.plugins.path_follower.track import FIGURE8, figure8_points, load_track
-from sojourn.schemas import Header, Odometry, Path, Pose, Quaternion, Twist, Vector3
+from sojourn.schemas import Header, Odometry, Path, Pose, Quaternion, TwistStamped, Vector3
 from sojourn.schemas.nav import PoseWithCovariance
 
 
@@ -158,6 +158,8 @@ class Unicycle:
         self.x, self.y, self.yaw, self.v, self.w = x, y, yaw, 0.0, 0.0
         self.lock = threading.Lock()
         self.cmds: list[tuple[float, float]] = []
+        self.stamps: list[tuple[int, int, str]] = []   # (command's stamp, newest pose stamp then, frame)
+        self.pose_stamp = 0
         self.trace: list[tuple[float, float]] = []
         self.pub = session.declare_publisher(f"{ns}/ground_truth")
         self.sub = session.declare_subscriber(f"{ns}/cmd_vel", self._on_cmd)
@@ -165,9 +167,11 @@ class Unicycle:
         self.thread = threading.Thread(target=self._run, daemon=True)
 
     def _on_cmd(self, sample) -> None:
-        t = codec.decode(sample.payload.to_bytes(), Twist)
+        cmd = codec.decode(sample.payload.to_bytes(), TwistStamped)
+        t = cmd.twist
         with self.lock:
             self.v, self.w = t.linear.x, t.angular.z
+            self.stamps.append((cmd.header.stamp, self.pose_stamp, cmd.header.frame_id))
             self.cmds.append((self.v, self.w))
 
     def _run(self) -> None:
@@ -181,8 +185,9 @@ class Unicycle:
                 self.yaw += self.w * h
                 self.trace.append((self.x, self.y))
                 pose = Pose(position=Vector3(x=self.x, y=self.y), orientation=Quaternion.from_yaw(self.yaw))
+                stamp = self.pose_stamp = time.time_ns()
             last = now
-            self.pub.put(codec.encode(Odometry(header=Header(stamp=time.time_ns(), frame_id="world"),
+            self.pub.put(codec.encode(Odometry(header=Header(stamp=stamp, frame_id="world"),
                                                child_frame_id="base_link", pose=PoseWithCovariance(pose=pose))))
 
 
@@ -214,6 +219,11 @@ def test_follower_process_drives_a_unicycle_along_a_short_track_and_stops(tmp_pa
         assert max(abs(w) for _, w in cmds) <= 1.0
         assert any(v > 0 and w > 0.2 for v, w in cmds)       # the left turn
         assert cmds[-3:] == [(0.0, 0.0)] * 3                 # it stops, repeatedly
+        # Each command is stamped with its command time, from a pose at least that recent.
+        stamps = [s for s, _, _ in robot.stamps]
+        assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+        moving = [(s, p, f) for (s, p, f), (v, _) in zip(robot.stamps, cmds) if v > 0]
+        assert moving and all(p >= s and f == "base_link" for s, p, f in moving), moving[:3]
     finally:
         if session is not None:
             session.close()

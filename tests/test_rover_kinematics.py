@@ -21,7 +21,7 @@ from conftest import start, wait_for, write_launch
 from sojourn.core import bus, codec
 from sojourn.plugins.rover_controller.kinematics import TurnClass, classify, min_turn_radius, wheel_commands
 from sojourn.plugins.sojourner import STEERED, WHEELS, DriveCommand, RoverGeometry
-from sojourn.schemas import Twist, Vector3
+from sojourn.schemas import Header, Twist, TwistStamped, Vector3
 
 G = RoverGeometry()
 R = G.wheel_radius
@@ -237,7 +237,7 @@ def test_controller_process_commands_republishes_and_stops_on_timeout(tmp_path, 
         wait_for(lambda: pub.matching_status.matching, timeout=15, what="the controller's cmd_vel input")
 
         # 1 m/s straight is faster than max_speed: every wheel at 0.5/0.065 = 7.692308 rad/s.
-        fast = codec.encode(Twist(linear=Vector3(x=1.0)))
+        fast = codec.encode(TwistStamped(twist=Twist(linear=Vector3(x=1.0))))   # unstamped: stamped on receipt
         t0 = time.monotonic()
         pub.put(fast)
         first = wait_for(lambda: since(t0), timeout=5, what="a drive command")[0]
@@ -247,7 +247,9 @@ def test_controller_process_commands_republishes_and_stops_on_timeout(tmp_path, 
 
         # One left-turn command (v = 0.1, ω = 0.2; see test_left_turn_by_hand), then silence.
         t1 = time.monotonic()
-        pub.put(codec.encode(Twist(linear=Vector3(x=0.1), angular=Vector3(z=0.2))))
+        left_stamp = time.time_ns() - 123_456_789
+        pub.put(codec.encode(TwistStamped(header=Header(stamp=left_stamp),
+                                          twist=Twist(linear=Vector3(x=0.1), angular=Vector3(z=0.2)))))
         stop = wait_for(lambda: [m for m in since(t1) if not m.wheel_velocity.any()], timeout=5,
                         what="the watchdog's stop")[0]
         t_stop = time.monotonic()
@@ -257,6 +259,9 @@ def test_controller_process_commands_republishes_and_stops_on_timeout(tmp_path, 
         np.testing.assert_allclose(turning[-1].steering_angle, expected_steer)
         assert turning[-1].wheel_velocity[0] == pytest.approx(1.194861, abs=1e-6)
         assert len(turning) >= 5, "republished at rate_hz while the command was fresh"  # ~10 in 0.5 s
+        # The command's stamp travels on, repeats included: a simulator in lockstep waits for it.
+        assert {m.header.stamp for m in turning} == {left_stamp}
+        assert stop.header.stamp > left_stamp
         assert t_stop - t1 >= 0.4, "stopped before cmd_timeout_s"
         # The stop zeroes the wheels and keeps the steering; it is repeated at rate_hz.
         np.testing.assert_allclose(stop.steering_angle, expected_steer)

@@ -10,7 +10,7 @@ import pytest
 
 from conftest import Collector, ENV, SOJOURN, alive_nodes, wait_for
 from sojourn.plugins.teleop import Drive, apply_key, parse_keys, twist_for
-from sojourn.schemas import Twist
+from sojourn.schemas import TwistStamped
 
 STEPS = dict(speed_step=0.01, turn_step=0.01, max_speed=0.05, max_turn_rate=0.03)
 
@@ -60,7 +60,7 @@ def test_without_a_terminal_it_explains_and_exits_non_zero(router, namespace):
 
 def test_keys_through_a_pty_drive_cmd_vel(router, namespace):
     session, endpoint = router
-    cmds = Collector(session, f"{namespace}/cmd_vel", Twist)
+    cmds = Collector(session, f"{namespace}/cmd_vel", TwistStamped)
     master, slave = os.openpty()
     proc = subprocess.Popen([*SOJOURN, "run", "sojourn.plugins.teleop:Teleop", "--name", "teleop",
                              "--connect", endpoint, "-n", namespace, "-p", "rate_hz=20"],
@@ -73,7 +73,7 @@ def test_keys_through_a_pty_drive_cmd_vel(router, namespace):
         def latest() -> tuple[float, float]:
             with cmds.lock:
                 t = cmds.items[-1] if cmds.items else None
-            return (round(t.linear.x, 6), round(t.angular.z, 6)) if t else (None, None)
+            return (round(t.twist.linear.x, 6), round(t.twist.angular.z, 6)) if t else (None, None)
 
         wait_for(lambda: latest() == (0.0, 0.0), timeout=5, what="zero cmd_vel before any key")
         os.write(master, b"ww")

@@ -2,10 +2,15 @@
 
 It steers by the Odometry on its ``pose`` input, by default the simulator's ``ground_truth``;
 remap ``pose: odom`` to steer by the wheel odometry's estimate instead (then the track is read in
-the odom frame, which starts at the world origin). It publishes ``cmd_vel`` at ``rate_hz`` from
-the first pose on (nothing before: no pose, no command), and at the end of the track a zero Twist
-``stop_repeats`` times; then, with ``exit_at_end``, the node exits (status 0), so a launch file
-that marks it ``required: true`` ends when the track is done. The track is also published as a
+the odom frame, which starts at the world origin). It commands ``cmd_vel`` (TwistStamped) at every
+``k / rate_hz`` of its clock, each from the first pose stamped at or after that time and stamped
+with it (nothing before the first pose: no pose, no command), and at the end of the track a zero
+velocity ``stop_repeats`` times; then, with ``exit_at_end``, the node exits (status 0), so a
+launch file that marks it ``required: true`` ends when the track is done.
+
+The command times are a lockstep schedule with the ``command`` role (:mod:`sojourn.core.lockstep`):
+a simulator in lockstep stops at each of them until the drive command computed from its state has
+come back through the controller, so a closed-loop drive is the same in every run. The track is also published as a
 Path on ``path`` at start and every ``path_period_s``, for visualisation.
 """
 
@@ -15,10 +20,11 @@ import math
 
 from pydantic import BaseModel, Field
 
+from sojourn.core.lockstep import SampleSchedule
 from sojourn.core.plugin import Input, Output, Plugin
 from sojourn.plugins.path_follower.pursuit import Command, Track, pursue
 from sojourn.plugins.path_follower.track import FIGURE8, load_track
-from sojourn.schemas import Header, Odometry, Path, Pose, PoseStamped, Quaternion, Twist, Vector3
+from sojourn.schemas import Header, Odometry, Path, Pose, PoseStamped, Quaternion, Twist, TwistStamped, Vector3
 
 __all__ = ["Command", "PathFollower", "Track", "load_track", "pursue"]
 
@@ -41,7 +47,7 @@ class PathFollower(Plugin):
         frame: str = Field("", description="frame of the published path; empty: the track file's")
 
     inputs = {"pose": Input(Odometry, key="ground_truth", queue=1)}   # only the newest pose matters
-    outputs = {"cmd_vel": Output(Twist), "path": Output(Path)}
+    outputs = {"cmd_vel": Output(TwistStamped), "path": Output(Path)}
 
     def on_start(self) -> None:
         p = self.params
@@ -49,6 +55,8 @@ class PathFollower(Plugin):
         self.track = Track(points).repeated(p.laps)
         self.frame = p.frame or frame
         self.pose: tuple[float, float, float] | None = None
+        self.pose_stamp, self.base_frame = -1, ""
+        self.due: int | None = None   # a command time whose pose has not come yet
         self.progress = 0.0
         self.done = False
         self.stops_sent = 0
@@ -59,7 +67,7 @@ class PathFollower(Plugin):
                       p.lookahead, self.key("pose"))
         self.publish_path()
         self.every(p.path_period_s, self.publish_path)
-        self.every(1.0 / p.rate_hz, self.tick)
+        self.schedule = SampleSchedule(self, 1.0 / p.rate_hz, self.on_due, commands=True)
 
     def on_pose(self, msg: Odometry) -> None:
         pos, q = msg.pose.pose.position, msg.pose.pose.orientation
@@ -69,18 +77,30 @@ class PathFollower(Plugin):
             return
         yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
         self.pose = (pos.x, pos.y, yaw)
+        self.pose_stamp, self.base_frame = msg.header.stamp, msg.child_frame_id
+        self._command_when_ready()
 
-    def tick(self) -> None:
+    def on_due(self, stamp: int) -> None:
+        self.due = stamp   # a newer time replaces one still waiting for its pose
+        self._command_when_ready()
+
+    def _command_when_ready(self) -> None:
+        # The command for time t is computed from the state of t: wait for a pose that recent. No
+        # pose at all: command nothing (the controller keeps the wheels still).
+        if self.due is not None and (self.done or self.pose_stamp >= self.due):
+            stamp, self.due = self.due, None
+            self.tick(stamp)
+
+    def tick(self, stamp: int) -> None:
         if self.done:
             if self.stops_sent < self.params.stop_repeats:
-                self.send(0.0, 0.0)
+                self.send(0.0, 0.0, stamp)
                 self.stops_sent += 1
             elif self.params.exit_at_end:
                 self.log.info("track done: exiting")
+                self.schedule.close()
                 self._rt.request_stop()
             return
-        if self.pose is None:
-            return      # no pose yet: wait (and command nothing: the controller keeps the wheels still)
         p = self.params
         cmd = pursue(self.track, *self.pose, self.progress, lookahead=p.lookahead, speed=p.speed,
                      max_turn_rate=p.max_turn_rate, goal_tolerance=p.goal_tolerance)
@@ -88,18 +108,19 @@ class PathFollower(Plugin):
         if cmd.done:
             self.done = True
             self.log.info("end of the track reached at (%.2f, %.2f): stopping", self.pose[0], self.pose[1])
-            self.send(0.0, 0.0)
+            self.send(0.0, 0.0, stamp)
             self.stops_sent = 1
             return
-        self.send(cmd.v, cmd.omega)
+        self.send(cmd.v, cmd.omega, stamp)
         tenth = int(10 * self.progress / self.track.length)
         if tenth != self.last_report:
             self.last_report = tenth
             self.log.info("progress %.1f / %.1f m, %.2f m off the track", self.progress, self.track.length,
                           cmd.cross_track)
 
-    def send(self, v: float, omega: float) -> None:
-        self.publish("cmd_vel", Twist(linear=Vector3(x=v), angular=Vector3(z=omega)))
+    def send(self, v: float, omega: float, stamp: int) -> None:
+        self.publish("cmd_vel", TwistStamped(header=Header(stamp=stamp, frame_id=self.base_frame),
+                                             twist=Twist(linear=Vector3(x=v), angular=Vector3(z=omega))))
 
     def publish_path(self) -> None:
         stamp = self.now()

@@ -29,9 +29,11 @@ acknowledged its sample before stepping on; so no sample is dropped however slow
 and each is taken exactly on its schedule. It first waits for the nodes named in
 ``lockstep_wait_for`` to announce themselves; others join whenever they announce. A node that ends
 is dropped from the set (logged as an error) and the run goes on; one that is late by
-``lockstep_timeout_s`` is logged as an error, by name, and waited for. The control loop (follower,
-controller) is not part of the handshake: a closed-loop drive still depends on when its commands
-arrive, in sim time.
+``lockstep_timeout_s`` is logged as an error, by name, and waited for. The control loop is in the
+handshake too: the path follower is a commanding member, so at each of its command times the sim
+waits for the drive command stamped with that time (the controller stamps a DriveCommand with its
+cmd_vel's stamp) and applies it from that time on. A closed-loop drive is then the same in every
+run, however slow the machine.
 """
 
 from __future__ import annotations
@@ -158,9 +160,13 @@ class Sim(Plugin):
 
     def _on_drive_sample(self, sample) -> None:  # Zenoh thread, lockstep only
         try:
-            self.take_command(codec.decode(sample.payload.to_bytes(), DriveCommand))
+            msg = codec.decode(sample.payload.to_bytes(), DriveCommand)
         except codec.DecodeError as e:
             self.log.warning("dropped an invalid drive command on %s: %s", sample.key_expr, e)
+            return
+        self.take_command(msg)
+        # Taken (or refused, logged) before the gate hears of it: the step it releases applies it.
+        self.gate.note_command(msg.header.stamp)
 
     def take_command(self, msg: DriveCommand) -> None:
         if not (np.all(np.isfinite(msg.wheel_velocity)) and np.all(np.isfinite(msg.steering_angle))):

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pydantic import BaseModel, Field
 
 from sojourn.core.plugin import Output, Plugin
-from sojourn.schemas import Twist, Vector3
+from sojourn.schemas import Header, Twist, TwistStamped, Vector3
 
 __all__ = ["Drive", "Teleop", "apply_key", "parse_keys", "twist_for"]
 
@@ -114,8 +114,9 @@ class Teleop(Plugin):
         rate_hz: float = Field(10.0, gt=0, description="cmd_vel rate")
         poll_hz: float = Field(50.0, gt=0, description="how often the keyboard is read")
         stop_repeats: int = Field(3, ge=1, description="zero Twists sent on quit")
+        frame: str = Field("base_link", description="frame_id of the commands")
 
-    outputs = {"cmd_vel": Output(Twist)}
+    outputs = {"cmd_vel": Output(TwistStamped)}
 
     def on_start(self) -> None:
         self._saved = None
@@ -166,7 +167,8 @@ class Teleop(Plugin):
             self.send()
 
     def send(self) -> None:
-        self.publish("cmd_vel", twist_for(self.state))
+        self.publish("cmd_vel", TwistStamped(header=Header(stamp=self.now(), frame_id=self.params.frame),
+                                             twist=twist_for(self.state)))
         if self.state.quit:
             self.quitting += 1
             if self.quitting >= self.params.stop_repeats:
