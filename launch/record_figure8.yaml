@@ -55,10 +55,9 @@ plugins:
     plugin: rover_controller
   - name: odometry
     plugin: wheel_odometry
-    # A 1.5 % wheel-radius calibration error. No odom -> base_link on TF: base_link's parent there
-    # is the simulator's ground truth (world -> base_link), which the sensors render from; a frame
-    # has one parent, so both would alternate and the sensors' lookups fail. The estimate is on `odom`.
-    params: {radius_scale: 1.015, publish_tf: false}
+    # A 1.5 % wheel-radius calibration error; odom -> base_link on TF (REP-105). The ground truth
+    # is world -> base_link_truth, which the sensors render from.
+    params: {radius_scale: 1.015}
   - name: follower
     plugin: path_follower
     required: true              # the run ends when the track is done

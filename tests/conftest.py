@@ -83,7 +83,7 @@ class GroundTruth:
     """Broadcasts parent → child on TF at ``hz``, as the simulator does, until ``stop()``."""
 
     def __init__(self, session, namespace: str, pose, hz: float = 50.0, parent: str = "world",
-                 child: str = "base_link"):
+                 child: str = "base_link_truth"):
         from sojourn.core.tf import TfBroadcaster, to_msg
         truth, self._stop = TfBroadcaster(session, namespace, "truth"), threading.Event()
 
@@ -138,7 +138,7 @@ def _try_open(endpoint):
 def joined(port: int, namespace: str, *nodes: str) -> zenoh.Session:
     """A peer session on a launcher's bus, once the named nodes are up."""
     session = wait_for(lambda: _try_open(f"tcp/127.0.0.1:{port}"), timeout=15, what="the launcher's bus")
-    wait_for(lambda: set(nodes) <= alive_nodes(session, namespace), timeout=15, what=f"{', '.join(nodes)} up")
+    wait_for(lambda: set(nodes) <= alive_nodes(session, namespace), timeout=30, what=f"{', '.join(nodes)} up")
     return session
 
 

@@ -185,7 +185,8 @@ def test_sim_plugin_drives_on_the_bus_and_publishes_clock_ground_truth_joints_an
         assert js.name == list(WHEEL_JOINTS + STEER_JOINTS) and js.header.stamp > 0
         assert np.allclose(js.velocity[:6], 2.0, atol=0.05)
         pairs = {(t.header.frame_id, t.child_frame_id) for m in tf.items for t in m.transforms}
-        assert ("world", "base_link") in pairs and ("bogie_left", "steer_bracket_front_left") in pairs
+        assert ("world", "base_link_truth") in pairs and ("bogie_left", "steer_bracket_front_left") in pairs
+        assert not any(child == "base_link" for _, child in pairs)   # its parent is the odometry's odom
     finally:
         if session is not None:
             session.close()

@@ -1,7 +1,7 @@
 """A simulated RealSense D435 (thesis §6.3.5): a pinhole depth camera ray cast into the Martian world.
 
 Like the lidar it depends on nothing of the simulator but TF and the clock: at each sample time it
-looks up the rover's ground-truth pose (``world_frame`` → ``base_frame``), casts one ray per pixel
+looks up the rover's ground-truth pose (``world_frame`` → ``truth_frame``), casts one ray per pixel
 from ``depth_camera_optical_frame`` into the world's meshes, adds depth noise that grows with the
 square of the distance (as a stereo depth camera's does), drops what is outside 0.105–10 m and
 publishes the points in the optical frame (REP-103: z forward, x right, y down), and optionally
@@ -20,12 +20,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydantic import BaseModel, Field, model_validator
+from pydantic import Field, model_validator
 
 from sojourn.core.plugin import Output
 from sojourn.core.transforms import RigidTransform, quat_from_rpy
 from sojourn.plugins.mars_world import DEFAULT_WORLD
-from sojourn.plugins.mars_world.sensor import RayCastSensor
+from sojourn.plugins.mars_world.sensor import RayCastSensor, SensorFrames
 from sojourn.schemas import CameraInfo, Header, Image, PointCloud
 
 #: A camera link (x forward, y left, z up) to its optical frame (z forward, x right, y down).
@@ -132,7 +132,7 @@ class DepthCamera(RayCastSensor):
     """Simulated RealSense D435 depth camera in the mars_world meshes, following the rover's ground
     truth on TF; publishes a PointCloud in its optical frame (and the depth image, optionally)."""
 
-    class Params(BaseModel):
+    class Params(SensorFrames):
         world: str = Field(str(DEFAULT_WORLD), description="world YAML file (the simulator's)")
         rate_hz: float = Field(5.0, gt=0, le=90, description="frames per second")
         width: int = Field(640, ge=2, le=1280, description="pixels; the D435 has 1280×720 at most")
@@ -147,13 +147,8 @@ class DepthCamera(RayCastSensor):
                                                       description="depth_camera_link in base_link, m")
         tilt_deg: float = Field(10.0, ge=-90, le=90, description="pitch down of the camera, degrees")
         publish_depth: bool = Field(True, description="also publish the depth image and camera_info")
-        world_frame: str = Field("world", description="frame of the meshes and of the ground truth")
-        base_frame: str = "base_link"
         link_frame: str = "depth_camera_link"
         frame_id: str = Field("depth_camera_optical_frame", description="frame of points and images")
-        tf_timeout_s: float = Field(1.0, ge=0, description="wall time to wait for the pose at a sample's stamp; on "
-                                    "sim time it is on its way (the simulator sends it before the clock), but a "
-                                    "loaded machine can deliver it late")
 
         @model_validator(mode="after")
         def _range(self) -> "DepthCamera.Params":

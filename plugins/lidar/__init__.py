@@ -1,7 +1,7 @@
 """A simulated RPLiDAR A1 (thesis §6.3.3): a planar scanner ray cast into the Martian world.
 
 It depends on nothing of the simulator but TF and the clock: at each sample time it looks up the
-rover's ground-truth pose (``world_frame`` → ``base_frame``, which the simulator broadcasts), casts
+rover's ground-truth pose (``world_frame`` → ``truth_frame``, which the simulator broadcasts), casts
 its beams from ``lidar_link`` into the world's meshes (the ones the simulator collides with), adds
 Gaussian noise and publishes a LaserScan. A real driver publishing the same scan in the same frame
 replaces it without a change elsewhere.
@@ -12,12 +12,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydantic import BaseModel, Field
+from pydantic import Field
 
 from sojourn.core.plugin import Output
 from sojourn.core.transforms import RigidTransform, quat_from_rpy
 from sojourn.plugins.mars_world import DEFAULT_WORLD
-from sojourn.plugins.mars_world.sensor import RayCastSensor
+from sojourn.plugins.mars_world.sensor import RayCastSensor, SensorFrames
 from sojourn.schemas import Header, LaserScan
 
 
@@ -35,7 +35,7 @@ def cast_scan(scene, world_from_sensor: RigidTransform, bearings: np.ndarray) ->
 class Lidar(RayCastSensor):
     """Simulated RPLiDAR A1 in the mars_world meshes, following the rover's ground truth on TF."""
 
-    class Params(BaseModel):
+    class Params(SensorFrames):
         world: str = Field(str(DEFAULT_WORLD), description="world YAML file (the simulator's)")
         rate_hz: float = Field(10.0, gt=0, le=10, description="scans per second; the A1 spins at 5-10 Hz")
         samples: int = Field(1000, ge=2, le=100_000, description="beams over the field of view")
@@ -47,12 +47,7 @@ class Lidar(RayCastSensor):
         mount_xyz: tuple[float, float, float] = Field((0.24, 0.0, 0.22), description="lidar_link in base_link, m "
                                                       "(on top of rover.urdf's sensor_mount)")
         mount_rpy: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="rad")
-        world_frame: str = Field("world", description="frame of the meshes and of the ground truth")
-        base_frame: str = "base_link"
         frame_id: str = "lidar_link"
-        tf_timeout_s: float = Field(1.0, ge=0, description="wall time to wait for the pose at a sample's stamp; on "
-                                    "sim time it is on its way (the simulator sends it before the clock), but a "
-                                    "loaded machine can deliver it late")
 
     outputs = {"scan": Output(LaserScan, block=True)}   # every sample counts: see RayCastSensor
     samples_are = "scans"

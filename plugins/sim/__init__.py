@@ -4,9 +4,10 @@ It is the source of simulated time: it runs on the wall clock, steps the physics
 paces itself against wall time by ``real_time_factor`` and publishes ``Clock`` messages on
 ``clock`` for every node launched with ``clock: sim``. It drives the wheels from ``drive``
 (DriveCommand: six wheel velocities, four steering angles) and publishes, stamped in sim time,
-the ground truth of base_link in the world (Odometry, and the world → base_link transform), the
-rover's link transforms below base_link, and the joint states (wheel angles and velocities,
-steering angles) that the wheel odometry reads.
+the ground truth of base_link in the world (Odometry on ``ground_truth``, and on TF as
+world → ``base_link_truth``, which the simulated sensors render from, so that base_link keeps the
+odometry's ``odom`` as its one parent, REP-105), the rover's link transforms below base_link, and
+the joint states (wheel angles and velocities, steering angles) that the wheel odometry reads.
 
 World: ``world: default`` (the packaged rock field) or a world YAML path loads the mars_world
 terrain (built once, cached as OBJ + URDF, see :mod:`sojourn.plugins.sim.terrain`) instead of the
@@ -91,6 +92,9 @@ class Sim(Plugin):
         start_yaw: float = Field(0.0, description="rad")
         world_frame: str = "world"
         base_frame: str = "base_link"
+        truth_frame: str = Field("base_link_truth", description="the ground truth on TF is world → truth_frame: "
+                                 "base_link's own parent is the odometry's odom (REP-105); the sensors render "
+                                 "from truth_frame. Set it to base_frame where nothing else places base_link")
         publish_link_tf: bool = Field(True, description="also broadcast the rover's links below base_link")
         collision_detector: Literal["ode", "bullet", "fcl"] = Field("ode", description="DART's contact backend")
         urdf: str = Field("", description="the rover's URDF; empty: the packaged rover.urdf")
@@ -256,7 +260,7 @@ class Sim(Plugin):
         self.publish("joint_states", JointState(header=Header(stamp=stamp, frame_id=p.base_frame), name=names,
                                                 position=position, velocity=velocity))
         base = RigidTransform(gt.position, gt.quaternion)
-        transforms = [to_msg(p.world_frame, p.base_frame, stamp, base)]
+        transforms = [to_msg(p.world_frame, p.truth_frame, stamp, base)]
         if p.publish_link_tf:
             transforms += self._link_transforms(static=False, stamp=stamp)
         self.send_transforms(transforms)

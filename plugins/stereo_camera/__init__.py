@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydantic import BaseModel, Field
+from pydantic import Field
 
 from sojourn.core.plugin import Output
 from sojourn.core.transforms import RigidTransform
@@ -28,7 +28,7 @@ from sojourn.plugins.depth_camera import (
     OPTICAL_FROM_LINK, camera_info, cast_pinhole, intrinsics, mount_transform, pixel_rays,
 )
 from sojourn.plugins.mars_world import DEFAULT_WORLD
-from sojourn.plugins.mars_world.sensor import RayCastSensor
+from sojourn.plugins.mars_world.sensor import RayCastSensor, SensorFrames
 from sojourn.schemas import CameraInfo, Header, Image
 
 #: Value-noise octaves of the albedo: (cell size in m, weight). From rock-sized blotches down to
@@ -135,7 +135,7 @@ class StereoCamera(RayCastSensor):
     """Simulated T265-like stereo pair (64 mm baseline) rendering grey images of the mars_world
     meshes with a world-fixed texture and sun shading, following the rover's ground truth on TF."""
 
-    class Params(BaseModel):
+    class Params(SensorFrames):
         world: str = Field(str(DEFAULT_WORLD), description="world YAML file (the simulator's)")
         rate_hz: float = Field(2.0, gt=0, le=30, description="image pairs per second")
         width: int = Field(424, ge=2, le=848, description="pixels; the T265 has 848×800")
@@ -153,16 +153,11 @@ class StereoCamera(RayCastSensor):
         mount_xyz: tuple[float, float, float] = Field((0.28, 0.0, 0.14),
                                                       description="stereo_camera_link in base_link, m")
         tilt_deg: float = Field(5.0, ge=-90, le=90, description="pitch down of the pair, degrees")
-        world_frame: str = Field("world", description="frame of the meshes and of the ground truth")
-        base_frame: str = "base_link"
         link_frame: str = "stereo_camera_link"
         left_link: str = "stereo_left_link"
         right_link: str = "stereo_right_link"
         left_frame: str = "stereo_left_optical_frame"
         right_frame: str = "stereo_right_optical_frame"
-        tf_timeout_s: float = Field(1.0, ge=0, description="wall time to wait for the pose at a sample's stamp; on "
-                                    "sim time it is on its way (the simulator sends it before the clock), but a "
-                                    "loaded machine can deliver it late")
 
     # Every sample counts (see RayCastSensor): block rather than drop on a congested link.
     outputs = {"left_image": Output(Image, key="left/image_raw", block=True),
