@@ -17,6 +17,9 @@ The handshake, over plain Zenoh (``@`` keys, which no ``**`` wildcard — so no 
   a command stamped with that time reaching the stepper (a controller closing the loop through
   other nodes, which the stepper reports with :meth:`LockstepGate.note_command`), so the command
   computed from the state at ``t`` acts from ``t`` on, in every run — the PX4-SITL way of lockstep.
+  A command that does not come within the timeout (sent before its consumer was up, say) is asked
+  for again: the stepper repeats the clock of ``t``, and a commanding member that hears the clock
+  of a time it has already commanded sends that command again (its ``resend``).
 - The stepper (:class:`LockstepGate`, used by the ``sim`` plugin) steps to the next due sample
   time of any announced node, publishes the clock (and its state) for that time, and waits until
   every node due then is done with it. A node that announces late is waited for from its
@@ -79,13 +82,14 @@ class SampleSchedule:
 
     ``commands=True`` makes it a commanding member: the stepper holds each due time until a command
     stamped with it arrives (see the module doc), so ``sample`` may finish later, e.g. once the
-    state of that time has come in. ``close()`` leaves the handshake without an error."""
+    state of that time has come in; ``resend(stamp)`` is called when the stepper asks again for the
+    command of a time already sampled. ``close()`` leaves the handshake without an error."""
 
     def __init__(self, plugin: "Plugin", period_s: float, sample: Callable[[int], None], phase_s: float = 0.0,
-                 commands: bool = False):
+                 commands: bool = False, resend: Callable[[int], None] | None = None):
         if period_s <= 0:
             raise ValueError(f"a sample period must be positive, not {period_s}")
-        self.plugin, self.sample = plugin, sample
+        self.plugin, self.sample, self.resend = plugin, sample, resend
         self.role = "command" if commands else "sample"
         self._token = self._ack = None
         self.period_ns, self.phase_ns = round(period_s * 1e9), round(phase_s * 1e9) % round(period_s * 1e9)
@@ -113,6 +117,8 @@ class SampleSchedule:
             self._token = self.plugin.session.liveliness().declare_token(
                 schedule_key(self.plugin.namespace, self.plugin.name, self.period_ns, self.phase_ns, self.role))
         if due <= self.last:
+            if due == self.last == now and self.taken and self.resend is not None:
+                self.resend(due)   # the stepper repeats this time's clock: its command did not come
             return
         missed = (due - self.last) // self.period_ns - 1
         if missed and not self.missed:
@@ -237,9 +243,10 @@ class LockstepGate:
         with self._cond:
             return min((m.due_after(after_ns) for m in self.members.values()), default=None)
 
-    def wait(self, stamp_ns: int, stop: threading.Event) -> list[str]:
+    def wait(self, stamp_ns: int, stop: threading.Event, repeat_clock: Callable[[], None] | None = None) -> list[str]:
         """Block until every member due at ``stamp_ns`` has acknowledged it (or gone, or ``stop``).
-        Returns the nodes that were waited for."""
+        A command still missing after the timeout is asked for again with ``repeat_clock()``
+        (which republishes the clock of ``stamp_ns``). Returns the nodes that were waited for."""
         t0 = last_log = time.monotonic()
         with self._cond:
             due = [n for n, m in self.members.items() if m.is_due(stamp_ns)]
@@ -251,8 +258,13 @@ class LockstepGate:
                     return due
                 if time.monotonic() - last_log >= self.timeout_s:
                     last_log = time.monotonic()
-                    self.log.error("lockstep: LATE: %s at t=%.3f s after %.1f s (still waiting; a node that ends "
-                                   "is dropped)", ", ".join(late), stamp_ns / 1e9, last_log - t0)
+                    again = repeat_clock is not None and self.command_ns < stamp_ns and any(
+                        self.members[n].commands for n in due if n in self.members)
+                    self.log.error("lockstep: LATE: %s at t=%.3f s after %.1f s (still waiting%s; a node that "
+                                   "ends is dropped)", ", ".join(late), stamp_ns / 1e9, last_log - t0,
+                                   "; the clock of that time repeated, to ask for the command again" if again else "")
+                    if again:
+                        repeat_clock()
                 self._cond.wait(0.2)
         return due
 

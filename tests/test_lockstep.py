@@ -4,6 +4,8 @@ that dies is dropped and the run goes on."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from conftest import Collector, joined, run_file, start, stop_launcher, wait_for
@@ -153,3 +155,35 @@ def test_a_closed_loop_drive_in_lockstep_is_the_same_however_slow_the_run(tmp_pa
     differ = [t for t in common if fast[t] != slow[t]]
     assert not differ, f"{len(differ)} of {len(common)} poses differ, first at t={differ[0] / 1e9:.3f} s: " \
                        f"{fast[differ[0]]} vs {slow[differ[0]]}"
+
+
+def test_a_command_sent_before_the_controller_was_up_is_asked_for_again(tmp_path, namespace, port):
+    """The follower's first commands go nowhere (no controller yet): the simulator, still waiting
+    for the drive command of that time after its timeout, repeats the clock of that time, the
+    follower sends the command again, and the drive goes on once the controller is up."""
+    track = tmp_path / "line.yaml"
+    track.write_text("frame: world\nwaypoints:\n" + "".join(f"  - [{x}, 0.0]\n" for x in range(6)))
+    body = CLOSED_LOOP.format(track=track, delay=0.0).replace("lockstep_timeout_s: 5", "lockstep_timeout_s: 1")
+    body = body[:body.index("  - name: controller")]          # no controller in the launch file
+    proc = start("launch", str(run_file(tmp_path, namespace, port, body)))
+    session, controller = None, None
+    try:
+        session = joined(port, namespace, "sim", "follower")
+        truth = Collector(session, f"{namespace}/ground_truth", Odometry)
+        token = session.liveliness().declare_token(lockstep.schedule_key(namespace, "probe", 10**12, 0))
+        time.sleep(2.5)                                          # the sim is held at the first command time
+        held = truth.items[-1].header.stamp
+        assert held <= 200_000_000, held
+        controller = start("run", "rover_controller", "--name", "controller", "--clock", "sim",
+                           "--connect", f"tcp/127.0.0.1:{port}", "-n", namespace)
+        wait_for(lambda: truth.items[-1].header.stamp >= 2e9, timeout=60, what="the drive to go on")
+        assert truth.items[-1].pose.pose.position.x > 0.3       # it drove
+        token.undeclare()
+    finally:
+        if session is not None:
+            session.close()
+        if controller is not None and controller.poll() is None:
+            stop_launcher(controller)
+        out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
+    assert "the clock of that time repeated" in out, out
+    assert "sent again (asked for by the simulator)" in out, out

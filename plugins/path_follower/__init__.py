@@ -67,7 +67,8 @@ class PathFollower(Plugin):
                       p.lookahead, self.key("pose"))
         self.publish_path()
         self.every(p.path_period_s, self.publish_path)
-        self.schedule = SampleSchedule(self, 1.0 / p.rate_hz, self.on_due, commands=True)
+        self.last_cmd: TwistStamped | None = None
+        self.schedule = SampleSchedule(self, 1.0 / p.rate_hz, self.on_due, commands=True, resend=self.resend)
 
     def on_pose(self, msg: Odometry) -> None:
         pos, q = msg.pose.pose.position, msg.pose.pose.orientation
@@ -119,8 +120,15 @@ class PathFollower(Plugin):
                           cmd.cross_track)
 
     def send(self, v: float, omega: float, stamp: int) -> None:
-        self.publish("cmd_vel", TwistStamped(header=Header(stamp=stamp, frame_id=self.base_frame),
-                                             twist=Twist(linear=Vector3(x=v), angular=Vector3(z=omega))))
+        self.last_cmd = TwistStamped(header=Header(stamp=stamp, frame_id=self.base_frame),
+                                     twist=Twist(linear=Vector3(x=v), angular=Vector3(z=omega)))
+        self.publish("cmd_vel", self.last_cmd)
+
+    def resend(self, stamp: int) -> None:
+        """A simulator in lockstep asks again for the command of ``stamp`` (it did not arrive)."""
+        if self.last_cmd is not None and self.last_cmd.header.stamp == stamp:
+            self.log.warning("command for t=%.3f s sent again (asked for by the simulator)", stamp / 1e9)
+            self.publish("cmd_vel", self.last_cmd)
 
     def publish_path(self) -> None:
         stamp = self.now()

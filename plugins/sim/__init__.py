@@ -235,7 +235,7 @@ class Sim(Plugin):
             self.publish("clock", Clock(clock=now))
         if at_due:
             t = time.monotonic()
-            self.gate.wait(due, self._stop)
+            self.gate.wait(due, self._stop, repeat_clock=lambda: self.publish("clock", Clock(clock=now)))
             self.lockstep_waits += 1
             self.lockstep_wait_s += time.monotonic() - t
 
