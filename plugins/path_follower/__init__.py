@@ -6,12 +6,12 @@ the odom frame, which starts at the world origin). It commands ``cmd_vel`` (Twis
 ``k / rate_hz`` of its clock, each from the first pose stamped at or after that time and stamped
 with it (nothing before the first pose: no pose, no command), and at the end of the track a zero
 velocity ``stop_repeats`` times; then, with ``exit_at_end``, the node exits (status 0), so a
-launch file that marks it ``required: true`` ends when the track is done.
+launch file that marks it ``required: true`` ends when the track is done. The track is also
+published as a Path on ``path`` at start and every ``path_period_s``, for visualisation.
 
 The command times are a lockstep schedule with the ``command`` role (:mod:`sojourn.core.lockstep`):
 a simulator in lockstep stops at each of them until the drive command computed from its state has
-come back through the controller, so a closed-loop drive is the same in every run. The track is also published as a
-Path on ``path`` at start and every ``path_period_s``, for visualisation.
+come back through the controller, so a closed-loop drive is the same in every run.
 """
 
 from __future__ import annotations
