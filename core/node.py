@@ -37,10 +37,11 @@ class _Subscription:
     """One bounded input queue fed by a Zenoh subscriber."""
 
     def __init__(self, rt: "NodeRuntime", name: str, key: str, msg_type: type[Message] | None,
-                 depth: int, handler: Callable[..., None], raw: bool):
+                 depth: int, handler: Callable[..., None], raw: bool, max_bytes: int | None = None):
         self.rt, self.name, self.key, self.type = rt, name, key, msg_type
         self.handler, self.raw = handler, raw
-        self.buffer: deque = deque(maxlen=depth)
+        self.depth, self.max_bytes, self.bytes = depth, max_bytes, 0
+        self.buffer: deque = deque()
         self.lock = threading.Lock()
         self.received = self.dropped = self.invalid = 0
         self._last_drop_log = self._last_invalid_log = -_RATE_LIMIT_S
@@ -50,10 +51,14 @@ class _Subscription:
         item = (sample.payload.to_bytes(), str(sample.key_expr), self.rt.clock.now())
         with self.lock:
             self.received += 1
-            dropping = len(self.buffer) == self.buffer.maxlen
-            if dropping:
-                self.dropped += 1
             self.buffer.append(item)
+            self.bytes += len(item[0])
+            dropped = self.dropped
+            while len(self.buffer) > self.depth or (
+                    self.max_bytes is not None and self.bytes > self.max_bytes and len(self.buffer) > 1):
+                self.bytes -= len(self.buffer.popleft()[0])
+                self.dropped += 1
+            dropping = self.dropped > dropped
         self.rt._ready.put(self)
         if dropping:
             self._log_drops()
@@ -63,6 +68,7 @@ class _Subscription:
             if not self.buffer:
                 return  # its token outlived a message the bounded queue dropped
             payload, key, recv_ns = self.buffer.popleft()
+            self.bytes -= len(payload)
         if self.raw:
             self.handler(payload, key, recv_ns)
             return
@@ -83,9 +89,10 @@ class _Subscription:
         if now - self._last_drop_log > _RATE_LIMIT_S:
             self._last_drop_log = now
             # A keep-last-1 input asked for only the newest message: its drops are by design.
-            log = self.rt.log.debug if self.buffer.maxlen == 1 else self.rt.log.warning
-            log("input %r (%s) fell behind: dropping the oldest messages (%d so far; queue %d)",
-                                self.name, self.key, self.dropped, self.buffer.maxlen)
+            log = self.rt.log.debug if self.depth == 1 else self.rt.log.warning
+            bound = f"queue {self.depth}" + (f", {self.max_bytes / 2**20:.1f} MiB" if self.max_bytes else "")
+            log("input %r (%s) fell behind: dropping the oldest messages (%d so far; %s)",
+                self.name, self.key, self.dropped, bound)
 
     def stats(self) -> dict[str, Any]:
         return {"key": self.key, "type": self.type.__type_name__ if self.type else "*",
@@ -137,8 +144,9 @@ class NodeRuntime:
         return bus.resolve_key(self.namespace, self.remap.get(port, default_key or port))
 
     def subscribe(self, key: str, handler: Callable[..., None], msg_type: type[Message] | None = None,
-                  queue_depth: int = 10, raw: bool = False, name: str | None = None) -> None:
-        self._subs.append(_Subscription(self, name or key, key, msg_type, queue_depth, handler, raw))
+                  queue_depth: int = 10, raw: bool = False, name: str | None = None,
+                  queue_bytes: int | None = None) -> None:
+        self._subs.append(_Subscription(self, name or key, key, msg_type, queue_depth, handler, raw, queue_bytes))
 
     def publish(self, output: str, msg: Message) -> None:
         try:
@@ -195,7 +203,8 @@ class NodeRuntime:
             self._declare()
             plugin = self.plugin_cls(self, self.params)
             for port, spec in self.plugin_cls.inputs.items():
-                self.subscribe(self.keys[port], getattr(plugin, f"on_{port}"), spec.type, spec.queue, name=port)
+                self.subscribe(self.keys[port], getattr(plugin, f"on_{port}"), spec.type, spec.queue, name=port,
+                               queue_bytes=spec.queue_bytes)
             plugin.on_start()
             self._token = self.session.liveliness().declare_token(bus.node_token_key(self.namespace, self.name))
             self.log.debug("up: %s", self.keys)

@@ -45,15 +45,20 @@ class NoParams(BaseModel):
 @dataclass(frozen=True)
 class Input:
     """A typed input. ``queue`` is the keep-last depth: when the handler falls behind, the oldest
-    waiting message is dropped (counted, and logged at most every few seconds)."""
+    waiting message is dropped (counted, and logged at most every few seconds). ``queue_bytes``
+    also bounds the payload bytes waiting (the newest message is always kept): for inputs of
+    large messages, where a count alone could hold gigabytes."""
 
     type: type[Message]
     key: str | None = None
     queue: int = 10
+    queue_bytes: int | None = None
 
     def __post_init__(self) -> None:
         if self.queue < 1:
             raise ValueError("an input queue holds at least one message")
+        if self.queue_bytes is not None and self.queue_bytes < 1:
+            raise ValueError("an input's byte bound must be positive")
 
 
 @dataclass(frozen=True)
@@ -117,11 +122,12 @@ class Plugin:
         self._rt.add_timer(period_s, callback)
 
     def subscribe(self, keyexpr: str, handler: Callable[..., None], type: type[Message] | None = None,
-                  queue: int = 100, raw: bool = False) -> None:
+                  queue: int = 100, raw: bool = False, queue_bytes: int | None = None) -> None:
         """Subscribe at run time to a key expression (absolute, e.g. ``self.namespace + "/**"``).
         ``handler(msg)`` when ``type`` is given, ``handler(msg, key)`` for any registered type,
-        or ``handler(payload_bytes, key, receive_ns)`` with ``raw=True`` (no decoding)."""
-        self._rt.subscribe(keyexpr, handler, type, queue, raw)
+        or ``handler(payload_bytes, key, receive_ns)`` with ``raw=True`` (no decoding). The queue
+        is bounded as an :class:`Input`'s."""
+        self._rt.subscribe(keyexpr, handler, type, queue, raw, queue_bytes=queue_bytes)
 
     @property
     def session(self) -> "zenoh.Session":

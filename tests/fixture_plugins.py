@@ -37,6 +37,12 @@ class SlowSink(Plugin):
         time.sleep(self.params.delay_s)
 
 
+class SlowByteSink(SlowSink):
+    """A SlowSink whose queue is deep in messages but holds only ~4 kB of payload."""
+
+    inputs = {"scan": Input(LaserScan, queue=1000, queue_bytes=4000)}
+
+
 class Crasher(Plugin):
     """Exits with `code` (or raises, with code -1) after `after_s` seconds; with `once_marker`,
     only when that file does not exist yet (it creates it), so a respawned one stays up."""

@@ -27,6 +27,8 @@ class Recorder(Plugin):
                                                               "a crash loses about this much")
         queue: int = Field(1000, ge=1, description="receive queue per topic expression; when writing falls "
                                                    "behind, the oldest messages are dropped (counted)")
+        queue_mb: float = Field(512.0, gt=0, description="the same queue's bound in MiB of payload (2 MB depth "
+                                                         "clouds would make 1000 messages 2 GB)")
 
     def on_start(self) -> None:
         path = Path(time.strftime(self.params.output)).expanduser()
@@ -38,7 +40,8 @@ class Recorder(Plugin):
         self.rec = McapRecorder(path, {"namespace": self.namespace, "node": self.name, "topics": " ".join(keys),
                                        "started_ns": self.now()}, self.params.flush_period_s)
         for key in keys:  # wildcards never match `@` chunks, so node tokens and TF services stay out
-            self.subscribe(key, self.on_payload, raw=True, queue=self.params.queue)
+            self.subscribe(key, self.on_payload, raw=True, queue=self.params.queue,
+                           queue_bytes=int(self.params.queue_mb * 2**20))
         # Statics sent before we subscribed are asked for now and whenever a node may have started.
         statics = StaticCatchUp(self.session, keys)
         statics.poll(self.rec, self.now())
