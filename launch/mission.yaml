@@ -31,6 +31,8 @@ plugins:
     plugin: pointcloud_to_scan       # points -> rgbd_scan (base_link)
   - name: slam
     plugin: slam
-    params: {odometry: topic, odom_frame: visual_odom, save_to: "${maps}"}
+    # The prior is the visual odometry's topic; map -> odom goes on TF to the wheels' odom, the
+    # parent of base_link there, so the tree is map -> odom -> base_link (REP-105).
+    params: {odometry: topic, odom_frame: visual_odom, tf_odom_frame: odom, save_to: "${maps}"}
     # scan: the LiDAR's (rover/scan); its outputs under slam/ (the follower's plan is on `path`)
     remap: {odom: stereo/odom, map: slam/map, map_binary: slam/map_binary, pose: slam/pose, path: slam/path}

@@ -13,6 +13,7 @@ import yaml
 from conftest import Collector, joined, run_file, sojourn, start, stop_launcher, wait_for
 from planar_world import BEAMS, World, between, compose, drifting_odometry, loop_path, scan_at
 from sojourn.core.tf import TfListener
+from sojourn.core.tf_buffer import TransformError
 from sojourn.plugins.slam.mapfile import MapError, read_map, write_map
 from sojourn.plugins.slam.scan import Scan, ScanConfig
 from sojourn.plugins.slam.slam import Slam2D, SlamConfig
@@ -193,9 +194,11 @@ plugins:
     plugin: slam
     params: {map_period_s: 0.5, odometry: ODOMETRY, save_to: SAVE, slam: {motion_filter: {distance: 0.3}}}
 """
+# The prior from a topic in a frame TF does not know, map → odom sent to the wheels' odom on TF.
+TOPIC_PRIOR_TF_ODOM = "topic, odom_frame: topic_odom, tf_odom_frame: odom"
 
 
-@pytest.mark.parametrize("odometry", ["tf", "topic"])
+@pytest.mark.parametrize("odometry", ["tf", "topic", TOPIC_PRIOR_TF_ODOM])
 def test_slam_plugin_maps_live_and_publishes_pose_path_and_map_to_odom(tmp_path, namespace, port, odometry):
     saved = tmp_path / "saved"
     body = LAUNCH.replace("ODOMETRY", odometry).replace("SAVE", str(saved))
@@ -214,6 +217,18 @@ def test_slam_plugin_maps_live_and_publishes_pose_path_and_map_to_odom(tmp_path,
         pose = poses.items[-1]
         assert pose.header.frame_id == "map" and pose.child_frame_id == "base_link"
         assert pose.pose.covariance[0, 0] > 0
+        if odometry == TOPIC_PRIOR_TF_ODOM:
+            # map → odom → base_link on TF puts base_link where the SLAM's pose says.
+            for p in poses.items[-5:]:
+                try:
+                    on_tf = tf.lookup("map", "base_link", p.header.stamp, timeout_s=1)
+                except TransformError:
+                    continue
+                xy = np.array([p.pose.pose.position.x, p.pose.pose.position.y])
+                assert np.linalg.norm(on_tf.translation[:2] - xy) < 0.02, (on_tf.translation, xy)
+                break
+            else:
+                raise AssertionError("map → base_link never on TF at a pose's stamp")
         grid = maps.items[-1]
         assert grid.header.frame_id == "map" and grid.info.resolution == 0.05
         assert set(np.unique(binary.items[-1].data)) <= {0, 100}

@@ -23,6 +23,7 @@ from sojourn.core.tf import to_msg
 from sojourn.core.tf_buffer import TransformError
 from sojourn.core.transforms import RigidTransform
 from sojourn.plugins.slam.grid import ProbabilityGrid
+from sojourn.plugins.slam.pose_graph import between, compose
 from sojourn.plugins.slam.scan import Scan
 from sojourn.plugins.slam.sources import PoseTrack, planar, planar_pose
 from sojourn.plugins.slam.slam import AddResult, Slam2D, SlamConfig
@@ -62,7 +63,10 @@ class Slam(Plugin):
         odom_wait_s: float = Field(2.0, ge=0, description="topic odometry: a scan waits up to this long (its "
                                "own clock) for odometry past its stamp, then goes in without (a gap)")
         base_frame: str = "base_link"
-        publish_tf: bool = Field(True, description="broadcast map → odom_frame")
+        publish_tf: bool = Field(True, description="broadcast map → odom_frame (or → tf_odom_frame)")
+        tf_odom_frame: str = Field("", description="the frame that map → odom goes to on TF, REP-105's odom (the "
+                                   "parent of base_frame there); empty: odom_frame. Set it when the prior is "
+                                   "another estimator's topic (visual odometry) while the wheels own odom on TF")
         map_period_s: float = Field(2.0, ge=0, description="wall seconds between map publications at least "
                                     "(a map goes out only after a scan was added)")
         occupied_threshold: float = Field(0.65, gt=0, lt=1, description="P(occupied) above which map_binary "
@@ -80,7 +84,7 @@ class Slam(Plugin):
         self.slam = Slam2D(self.params.slam)
         self.mounts: dict[str, np.ndarray] = {}
         self.last_map_wall = -math.inf
-        self.warned_gap = False
+        self.warned_gap = self.warned_tf_odom = False
         self.odom_samples: deque = deque(maxlen=5000)      # (stamp, x, y, θ) of the odom input
         self.waiting: deque = deque(maxlen=50)             # scans waiting for the odometry to pass them
         self.waiting_dropped = 0
@@ -163,6 +167,18 @@ class Slam(Plugin):
         self.warned_gap = False
         return pose
 
+    def map_to_tf_odom(self, stamp: int, pose: np.ndarray) -> np.ndarray | None:
+        p = self.params
+        try:
+            odom_base = planar(self.tf.lookup(p.tf_odom_frame, p.base_frame, stamp, timeout_s=p.tf_timeout_s))
+        except TransformError as e:
+            if not self.warned_tf_odom:
+                self.log.warning("no %s → %s on TF at a scan's stamp: map → %s not sent until there is (said "
+                                 "once): %s", p.tf_odom_frame, p.base_frame, p.tf_odom_frame, e)
+                self.warned_tf_odom = True
+            return None
+        return compose(pose, between(odom_base, np.zeros(3)))
+
     def odometry_from_topic(self, stamp: int) -> np.ndarray:
         rows = np.array(self.odom_samples).reshape(-1, 4)
         pose = PoseTrack(rows[:, 0].astype(np.int64), rows[:, 1:], max_gap_s=1e6).at(stamp)  # any gap: as the stream has it
@@ -178,9 +194,12 @@ class Slam(Plugin):
         self.publish("pose", Odometry(header=header, child_frame_id=p.base_frame,
                                       pose=PoseWithCovariance(pose=pose_msg(result.pose), covariance=cov)))
         if p.publish_tf and odom is not None:
-            correction = self.slam.map_to_odom(odom)
-            self.send_transforms([to_msg(p.map_frame, p.odom_frame, stamp,
-                                         RigidTransform.from_pose2d(*correction))])
+            correction, frame = self.slam.map_to_odom(odom), p.odom_frame
+            if p.tf_odom_frame and p.tf_odom_frame != p.odom_frame:
+                # map → odom is the map pose of base_frame composed with base_frame → odom on TF.
+                frame, correction = p.tf_odom_frame, self.map_to_tf_odom(stamp, result.pose)
+            if correction is not None:
+                self.send_transforms([to_msg(p.map_frame, frame, stamp, RigidTransform.from_pose2d(*correction))])
         if not result.added:
             return
         if result.loop_closures:
