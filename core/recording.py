@@ -85,9 +85,6 @@ class _PackedChunkIndexes:
     def write(self, builder: RecordBuilder) -> None:
         builder.write(self._data)
 
-    def __len__(self) -> int:
-        return len(self._data)
-
 
 def _pack_chunk_indexes(writer: Writer) -> None:
     # The attribute is private to mcap's Writer; a version without it keeps its own list.
