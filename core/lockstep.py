@@ -12,7 +12,8 @@ The handshake, over plain Zenoh (``@`` keys, which no ``**`` wildcard — so no 
   however it ends, so the stepper learns of a death at once.
 - After each sample it acknowledges the sample's stamp on ``<ns>/@lockstep/<node>`` (8 bytes,
   little-endian ns). It always does, so whether a run is in lockstep is the stepper's setting alone.
-  A node that leaves on purpose says so first (stamp ``-1``), so its going is no error.
+  A node that leaves on purpose says so first, with a token of role ``left`` (on the same
+  liveliness subscription, so it arrives before its schedule token goes): its going is no error.
 - The role says what ends a member's step. ``sample``: its acknowledgement (a sensor). ``command``:
   a command stamped with that time reaching the stepper (a controller closing the loop through
   other nodes, which the stepper reports with :meth:`LockstepGate.note_command`), so the command
@@ -49,8 +50,8 @@ if TYPE_CHECKING:
 
 PREFIX = "@lockstep"
 _ACK = struct.Struct("<q")
-_LEAVING = -1
 ROLES = ("sample", "command")
+_LEFT = "left"
 
 
 def ack_key(namespace: str, node: str) -> str:
@@ -136,7 +137,10 @@ class SampleSchedule:
     def close(self) -> None:
         """Leave the handshake on purpose (the stepper drops this node without an error)."""
         if self._token is not None:
-            self._ack.put(_ACK.pack(_LEAVING))
+            liveliness = self.plugin.session.liveliness()
+            # Declared before the schedule token goes, on the stepper's same subscription: in order.
+            self._left = liveliness.declare_token(
+                f"{self.plugin.namespace}/{PREFIX}/{self.plugin.name}/{self.period_ns}/{self.phase_ns}/{_LEFT}")
             self._token.undeclare()
             self._token = None
 
@@ -148,7 +152,6 @@ class _Member:
     since_ns: int         # due times after this are waited for
     commands: bool = False
     acked_ns: int = -1
-    leaving: bool = False
 
     def due_after(self, t_ns: int) -> int:
         return grid_floor(max(t_ns, self.since_ns), self.period_ns, self.phase_ns) + self.period_ns
@@ -175,11 +178,12 @@ class LockstepGate:
     def _on_token(self, sample: zenoh.Sample) -> None:  # Zenoh thread
         *_, node, period, phase, role = str(sample.key_expr).split("/")
         with self._cond:
-            if sample.kind == zenoh.SampleKind.DELETE:
-                member = self.members.pop(node, None)
-                if member is not None and member.leaving:
+            if role == _LEFT:
+                if sample.kind != zenoh.SampleKind.DELETE and self.members.pop(node, None) is not None:
                     self.log.info("lockstep: %s left", node)
-                elif member is not None:
+            elif sample.kind == zenoh.SampleKind.DELETE:
+                member = self.members.pop(node, None)
+                if member is not None:
                     self.dropped.append(node)
                     self.log.error("lockstep: %s has gone (its process ended); dropped from the set, the run "
                                    "goes on without its samples", node)
@@ -207,9 +211,7 @@ class LockstepGate:
             return
         with self._cond:
             member = self.members.get(node)
-            if member is not None and stamp == _LEAVING:
-                member.leaving = True
-            elif member is not None and stamp > member.acked_ns:
+            if member is not None and stamp > member.acked_ns:
                 member.acked_ns = stamp
                 self._cond.notify_all()
 

@@ -187,3 +187,25 @@ def test_a_command_sent_before_the_controller_was_up_is_asked_for_again(tmp_path
         out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
     assert "the clock of that time repeated" in out, out
     assert "sent again (asked for by the simulator)" in out, out
+
+
+def test_a_follower_that_ends_its_track_leaves_the_handshake_without_an_error(tmp_path, namespace, port):
+    track = tmp_path / "short.yaml"
+    track.write_text("frame: world\nwaypoints:\n  - [0.0, 0.0]\n  - [0.3, 0.0]\n  - [0.6, 0.0]\n")
+    body = CLOSED_LOOP.format(track=track, delay=0.0).replace(
+        "    plugin: path_follower\n", "    plugin: path_follower\n    required: true\n")
+    proc = start("launch", str(run_file(tmp_path, namespace, port, body)))
+    session = None
+    try:
+        session = joined(port, namespace, "sim", "follower")
+        token = session.liveliness().declare_token(lockstep.schedule_key(namespace, "probe", 10**12, 0))
+        out, _ = proc.communicate(timeout=60)        # the required follower ends the run at the track's end
+        token.undeclare()
+    finally:
+        if session is not None:
+            session.close()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert "end of the track reached" in out and "lockstep: follower left" in out, out
+    assert "follower has gone" not in out, out
