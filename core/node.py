@@ -45,10 +45,12 @@ class _Subscription:
         self.lock = threading.Lock()
         self.received = self.dropped = self.invalid = 0
         self._last_drop_log = self._last_invalid_log = -_RATE_LIMIT_S
+        # A key without wildcards is every sample's key: no need to ask Zenoh for it each time.
+        self._fixed_key = key if "*" not in key and "$" not in key else None
         self.sub = rt.session.declare_subscriber(key, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:  # Zenoh thread
-        item = (sample.payload.to_bytes(), str(sample.key_expr), self.rt.clock.now())
+        item = (sample.payload.to_bytes(), self._fixed_key or str(sample.key_expr), self.rt.clock.now())
         with self.lock:
             self.received += 1
             self.buffer.append(item)
