@@ -31,6 +31,29 @@ from sojourn.core.plugin import Plugin
 _WAKE = object()
 LOG_KEY = "log"
 _RATE_LIMIT_S = 5.0
+# glibc's mallopt parameters (malloc.h) and the values a node runs with; see tune_allocator.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+MMAP_THRESHOLD, TRIM_THRESHOLD = 4 << 20, 64 << 20
+
+
+def tune_allocator() -> bool:
+    """Serve allocations under 4 MiB from the heap and keep up to 64 MiB of it when freed.
+
+    glibc maps every large block (a received image, a point cloud, its encoded copy) fresh from
+    the kernel and unmaps it when freed, so each message pays a page fault per 4 kB touched: a
+    640×360 float32 image's 225 pages, several times per hop. Reused heap memory has none (the
+    bus benchmark's image throughput: 33–41 % of raw Zenoh's without this, 49–61 % with it, in
+    interleaved runs). The price is memory that stays with the process after a peak.
+    ``SOJOURN_MALLOC_TUNE=0`` leaves glibc's defaults; other C libraries are left alone.
+    Returns whether it was applied."""
+    if os.environ.get("SOJOURN_MALLOC_TUNE", "1") == "0" or not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return False  # not glibc
+    return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
 
 
 class _Subscription:
@@ -194,6 +217,7 @@ class NodeRuntime:
     def run(self, install_signals: bool = True) -> int:
         if install_signals:
             self._install_signal_handlers()
+        tune_allocator()
         try:
             self.session = bus.open_peer(self.endpoint)
         except bus.BusError as e:

@@ -353,3 +353,13 @@ def test_topic_pub_reaches_a_plugin(graph):
              what="three published scans relayed")
     bad = sojourn("topic", "pub", f"{ns}/scan", "LaserScan", "{ranges: [1]}", "--connect", endpoint)
     assert bad.returncode == 2 and "angle_min" in bad.stdout and "Field required" in bad.stdout
+
+
+def test_the_node_allocator_tuning_applies_on_glibc_and_can_be_switched_off(monkeypatch):
+    import ctypes
+    import sys
+    from sojourn.core.node import tune_allocator
+    glibc = sys.platform.startswith("linux") and hasattr(ctypes.CDLL(None), "gnu_get_libc_version")
+    assert tune_allocator() is glibc
+    monkeypatch.setenv("SOJOURN_MALLOC_TUNE", "0")
+    assert tune_allocator() is False
