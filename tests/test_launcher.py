@@ -191,54 +191,41 @@ def test_killed_launcher_leaves_no_orphans(tmp_path, namespace, port):
     assert not alive, alive
 
 
-def test_keep_last_queue_drops_the_oldest_and_counts(tmp_path, namespace, port):
+def flood_slow_sink(tmp_path, namespace, port, plugin: str, beams: int) -> tuple[dict, int, str]:
+    """60 scans at once to a sink taking 50 ms each: its input's counters, a scan's size, the output."""
     f = run_file(tmp_path, namespace, port, f"""
         plugins:
-          - {{name: sink, plugin: fixture_plugins:SlowSink, params: {{delay_s: 0.05}}}}
+          - {{name: sink, plugin: fixture_plugins:{plugin}, params: {{delay_s: 0.05}}}}
         """)
     proc = start("launch", str(f))
     try:
         session = joined(port, namespace, "sink")
         pub = session.declare_publisher(f"{namespace}/scan")
         wait_for(lambda: pub.matching_status.matching, timeout=5, what="the sink to match")
-        scan = LaserScan(angle_min=0, angle_max=1, angle_increment=0.01, range_min=0, range_max=1, ranges=np.ones(101))
+        scan = LaserScan(angle_min=0, angle_max=1, angle_increment=0.01, range_min=0, range_max=1,
+                         ranges=np.ones(beams))
         for _ in range(60):
             pub.put(codec.encode(scan))
         info = wait_for(lambda: (i := node_info(session, namespace, "sink")["inputs"]["scan"])["received"] == 60 and i,
                         timeout=10, what="60 received")
-        assert info["dropped"] >= 30  # the handler takes 50 ms, the queue holds 2
         session.close()
-        out = stop_launcher(proc)
-        assert "fell behind: dropping the oldest messages" in out
+        return info, len(codec.encode(scan)), stop_launcher(proc)
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_keep_last_queue_drops_the_oldest_and_counts(tmp_path, namespace, port):
+    info, _, out = flood_slow_sink(tmp_path, namespace, port, "SlowSink", 101)
+    assert info["dropped"] >= 30  # the handler takes 50 ms, the queue holds 2
+    assert "fell behind: dropping the oldest messages" in out
 
 
 def test_a_byte_bound_queue_drops_by_size_not_count(tmp_path, namespace, port):
-    f = run_file(tmp_path, namespace, port, """
-        plugins:
-          - {name: sink, plugin: fixture_plugins:SlowByteSink, params: {delay_s: 0.05}}
-        """)
-    proc = start("launch", str(f))
-    try:
-        session = joined(port, namespace, "sink")
-        pub = session.declare_publisher(f"{namespace}/scan")
-        wait_for(lambda: pub.matching_status.matching, timeout=5, what="the sink to match")
-        scan = LaserScan(angle_min=0, angle_max=1, angle_increment=0.01, range_min=0, range_max=1, ranges=np.ones(201))
-        size = len(codec.encode(scan))                      # ~1.2 kB: 4000 bytes hold 3 of them
-        for _ in range(60):
-            pub.put(codec.encode(scan))
-        info = wait_for(lambda: (i := node_info(session, namespace, "sink")["inputs"]["scan"])["received"] == 60 and i,
-                        timeout=10, what="60 received")
-        # 1000 messages deep, but 60 × 1.2 kB is over the 4 kB bound: all but a few are dropped.
-        assert 60 - 4000 // size - 10 <= info["dropped"] < 60, (info, size)
-        session.close()
-        out = stop_launcher(proc)
-        assert "fell behind: dropping the oldest messages" in out and "0.0 MiB" in out, out
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    info, size, out = flood_slow_sink(tmp_path, namespace, port, "SlowByteSink", 201)
+    # 1000 messages deep, but 60 × 1.2 kB is over the 4 kB bound: all but a few are dropped.
+    assert 60 - 4000 // size - 10 <= info["dropped"] < 60, (info, size)
+    assert "fell behind: dropping the oldest messages" in out and "0.0 MiB" in out, out
 
 
 def test_sim_clock_drives_timers_and_stamps(tmp_path, namespace, port):

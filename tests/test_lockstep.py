@@ -5,6 +5,7 @@ that dies is dropped and the run goes on."""
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -44,29 +45,50 @@ plugins:
 END_S = 3.0
 
 
+class Run:
+    """A launch file's run, joined by the test; ``out`` is the launcher's output once it ended."""
+
+    def __init__(self, proc, session, namespace):
+        self.proc, self.session, self.namespace, self.out = proc, session, namespace, None
+
+    def join_lockstep(self):
+        """This test as a lockstep member with no sample before the end: a simulator that waits
+        for `probe` starts only now, once the test's collectors are listening."""
+        return self.session.liveliness().declare_token(lockstep.schedule_key(self.namespace, "probe", 10**12, 0))
+
+    def finish(self, timeout: float) -> str:
+        """Wait for the run to end by itself, and its output."""
+        self.out = self.proc.communicate(timeout=timeout)[0]
+        return self.out
+
+
+@contextmanager
+def launched(tmp_path, namespace, port, body: str, *nodes: str):
+    proc = start("launch", str(run_file(tmp_path, namespace, port, body)))
+    run = Run(proc, None, namespace)
+    try:
+        run.session = joined(port, namespace, "sim", *nodes)
+        yield run
+    finally:
+        if run.session is not None:
+            run.session.close()
+        if run.out is None:
+            run.out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
+
+
 def run(tmp_path, namespace, port, lock: bool = True) -> tuple[dict[int, np.ndarray], list[int], str]:
     """One run until sim time END_S: the lidar's ranges by stamp, the slow sampler's stamps, the output."""
     world = tmp_path / "tiny.yaml"
     world.write_text(TINY)
-    proc = start("launch", str(run_file(tmp_path, namespace, port,
-                                        LAUNCH.format(world=world, lockstep=str(lock).lower()))))
-    session = None
-    try:
-        session = joined(port, namespace, "sim")
-        scans = Collector(session, f"{namespace}/scan", LaserScan)
-        slow = Collector(session, f"{namespace}/sample", PoseStamped)
-        # This test is a lockstep member too, with no sample before the end: the simulator starts
-        # only once it has announced itself, i.e. once the collectors above are listening.
-        token = session.liveliness().declare_token(lockstep.schedule_key(namespace, "probe", 10**12, 0))
+    with launched(tmp_path, namespace, port, LAUNCH.format(world=world, lockstep=str(lock).lower())) as r:
+        scans = Collector(r.session, f"{namespace}/scan", LaserScan)
+        slow = Collector(r.session, f"{namespace}/sample", PoseStamped)
+        token = r.join_lockstep()
         last = lambda c: c.items[-1].header.stamp if len(c) else 0  # noqa: E731
         wait_for(lambda: min(last(scans), last(slow)) >= END_S * 1e9, timeout=40, what=f"samples up to {END_S} s")
         token.undeclare()
-    finally:
-        if session is not None:
-            session.close()
-        out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
     ranges = {s.header.stamp: np.asarray(s.ranges) for s in scans.items if s.header.stamp <= END_S * 1e9}
-    return ranges, [s.header.stamp for s in slow.items if s.header.stamp <= END_S * 1e9], out
+    return ranges, [s.header.stamp for s in slow.items if s.header.stamp <= END_S * 1e9], r.out
 
 
 def test_lockstep_gives_a_slow_sensor_every_sample_and_two_runs_the_same_scans(tmp_path, namespace, port):
@@ -120,20 +142,13 @@ def drive(tmp_path, namespace, port, delay_s: float) -> dict[int, tuple[float, .
     track = tmp_path / "arc.yaml"
     track.write_text("frame: world\nwaypoints:\n" + "".join(
         f"  - [{2 * np.sin(a):.4f}, {2 - 2 * np.cos(a):.4f}]\n" for a in np.linspace(0, 1.5, 12)))
-    proc = start("launch", str(run_file(tmp_path, namespace, port, CLOSED_LOOP.format(track=track, delay=delay_s))))
-    session = None
-    try:
-        session = joined(port, namespace, "sim")
-        truth = Collector(session, f"{namespace}/ground_truth", Odometry)
-        token = session.liveliness().declare_token(lockstep.schedule_key(namespace, "probe", 10**12, 0))
+    with launched(tmp_path, namespace, port, CLOSED_LOOP.format(track=track, delay=delay_s)) as r:
+        truth = Collector(r.session, f"{namespace}/ground_truth", Odometry)
+        token = r.join_lockstep()
         last = lambda: truth.items[-1].header.stamp if len(truth) else 0  # noqa: E731
         wait_for(lambda: last() >= END_S * 1e9, timeout=60, what=f"the ground truth up to {END_S} s")
         token.undeclare()
-    finally:
-        if session is not None:
-            session.close()
-        out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
-    assert "lockstep: follower commands every 0.100 s" in out, out
+    assert "lockstep: follower commands every 0.100 s" in r.out, r.out
     poses = {}
     for m in truth.items:
         if m.header.stamp <= END_S * 1e9:
@@ -165,28 +180,24 @@ def test_a_command_sent_before_the_controller_was_up_is_asked_for_again(tmp_path
     track.write_text("frame: world\nwaypoints:\n" + "".join(f"  - [{x}, 0.0]\n" for x in range(6)))
     body = CLOSED_LOOP.format(track=track, delay=0.0).replace("lockstep_timeout_s: 5", "lockstep_timeout_s: 1")
     body = body[:body.index("  - name: controller")]          # no controller in the launch file
-    proc = start("launch", str(run_file(tmp_path, namespace, port, body)))
-    session, controller = None, None
+    controller = None
     try:
-        session = joined(port, namespace, "sim", "follower")
-        truth = Collector(session, f"{namespace}/ground_truth", Odometry)
-        token = session.liveliness().declare_token(lockstep.schedule_key(namespace, "probe", 10**12, 0))
-        time.sleep(2.5)                                          # the sim is held at the first command time
-        held = truth.items[-1].header.stamp
-        assert held <= 200_000_000, held
-        controller = start("run", "rover_controller", "--name", "controller", "--clock", "sim",
-                           "--connect", f"tcp/127.0.0.1:{port}", "-n", namespace)
-        wait_for(lambda: truth.items[-1].header.stamp >= 2e9, timeout=60, what="the drive to go on")
-        assert truth.items[-1].pose.pose.position.x > 0.3       # it drove
-        token.undeclare()
+        with launched(tmp_path, namespace, port, body, "follower") as r:
+            truth = Collector(r.session, f"{namespace}/ground_truth", Odometry)
+            token = r.join_lockstep()
+            time.sleep(2.5)                                      # the sim is held at the first command time
+            held = truth.items[-1].header.stamp
+            assert held <= 200_000_000, held
+            controller = start("run", "rover_controller", "--name", "controller", "--clock", "sim",
+                               "--connect", f"tcp/127.0.0.1:{port}", "-n", namespace)
+            wait_for(lambda: truth.items[-1].header.stamp >= 2e9, timeout=60, what="the drive to go on")
+            assert truth.items[-1].pose.pose.position.x > 0.3   # it drove
+            token.undeclare()
     finally:
-        if session is not None:
-            session.close()
         if controller is not None and controller.poll() is None:
             stop_launcher(controller)
-        out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
-    assert "the clock of that time repeated" in out, out
-    assert "sent again (asked for by the simulator)" in out, out
+    assert "the clock of that time repeated" in r.out, r.out
+    assert "sent again (asked for by the simulator)" in r.out, r.out
 
 
 def test_a_follower_that_ends_its_track_leaves_the_handshake_without_an_error(tmp_path, namespace, port):
@@ -194,18 +205,9 @@ def test_a_follower_that_ends_its_track_leaves_the_handshake_without_an_error(tm
     track.write_text("frame: world\nwaypoints:\n  - [0.0, 0.0]\n  - [0.3, 0.0]\n  - [0.6, 0.0]\n")
     body = CLOSED_LOOP.format(track=track, delay=0.0).replace(
         "    plugin: path_follower\n", "    plugin: path_follower\n    required: true\n")
-    proc = start("launch", str(run_file(tmp_path, namespace, port, body)))
-    session = None
-    try:
-        session = joined(port, namespace, "sim", "follower")
-        token = session.liveliness().declare_token(lockstep.schedule_key(namespace, "probe", 10**12, 0))
-        out, _ = proc.communicate(timeout=60)        # the required follower ends the run at the track's end
+    with launched(tmp_path, namespace, port, body, "follower") as r:
+        token = r.join_lockstep()
+        out = r.finish(timeout=60)                   # the required follower ends the run at the track's end
         token.undeclare()
-    finally:
-        if session is not None:
-            session.close()
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
     assert "end of the track reached" in out and "lockstep: follower left" in out, out
     assert "follower has gone" not in out, out

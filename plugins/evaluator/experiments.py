@@ -84,6 +84,11 @@ def derive(path: str | Path, config: SlamConfig | None = None, namespace: str | 
     visual = VisualTrack()
     recorded_rgbd, recorded_visual = [], []
     count, t0 = 0, time.monotonic()
+
+    def in_base(msg) -> Scan:   # a LaserScan in its own frame, as a Scan in base_link
+        return Scan.from_ranges(msg.ranges, msg.bearings(), config.scan,
+                                sensor_planar(buffer, msg.header.frame_id, "base_link"), msg.range_min, msg.range_max)
+
     for key, _, log_time, msg in read_messages(path, [k for k in keys.values() if k in topics]):
         count += 1
         if progress and count % 20000 == 0:
@@ -96,15 +101,11 @@ def derive(path: str | Path, config: SlamConfig | None = None, namespace: str | 
         elif key == keys["odom"]:
             wheel.append((stamp, *planar_pose(msg)))
         elif key == keys["scan"]:
-            mount = sensor_planar(buffer, msg.header.frame_id, "base_link")
-            lidar.append((stamp, Scan.from_ranges(msg.ranges, msg.bearings(), config.scan, mount,
-                                                   msg.range_min, msg.range_max)))
+            lidar.append((stamp, in_base(msg)))
         elif key == keys.get("points"):
             rgbd.add(stamp, msg, buffer)
         elif key == keys["rgbd_scan"]:
-            recorded_rgbd.append((stamp, Scan.from_ranges(msg.ranges, msg.bearings(), config.scan,
-                                                          sensor_planar(buffer, msg.header.frame_id, "base_link"),
-                                                          msg.range_min, msg.range_max)))
+            recorded_rgbd.append((stamp, in_base(msg)))
         elif key == keys["stereo/odom"]:
             recorded_visual.append((stamp, *planar_pose(msg)))
         else:
@@ -193,9 +194,9 @@ class VisualTrack:
         self._process(stamp, pair["left"], pair["right"], buffer)
 
     def _process(self, stamp: int, left, right, buffer) -> None:
-        from sojourn.core.transforms import RigidTransform, yaw_from_quat
+        from sojourn.core.transforms import yaw_from_quat
         from sojourn.plugins.visual_odometry.odometry import StereoOdometry
-        from sojourn.plugins.visual_odometry.rig import StereoRig
+        from sojourn.plugins.visual_odometry.rig import StereoRig, base_pose
 
         if self.vo is None:
             self.vo = StereoOdometry(StereoRig.from_infos(self.infos["left"], self.infos["right"]))
@@ -205,8 +206,7 @@ class VisualTrack:
         self.seconds += time.perf_counter() - t
         self.frames += 1
         self.rejected += not result.accepted
-        b = self.base_from_cam
-        base = b @ RigidTransform.from_matrix(result.pose) @ b.inverse()
+        base = base_pose(self.base_from_cam, result.pose)
         self.poses.append((stamp, base.translation[0], base.translation[1], yaw_from_quat(base.rotation)))
 
 

@@ -34,7 +34,7 @@ from sojourn.core.tf_buffer import TransformError
 from sojourn.core.transforms import RigidTransform
 from sojourn.plugins.visual_odometry.config import VoConfig
 from sojourn.plugins.visual_odometry.odometry import FrameResult, StereoOdometry, block_rotate
-from sojourn.plugins.visual_odometry.rig import RigError, StereoRig
+from sojourn.plugins.visual_odometry.rig import RigError, StereoRig, base_pose
 from sojourn.schemas import CameraInfo, Header, Image, Odometry, Pose, Quaternion, Twist, Vector3
 from sojourn.schemas.nav import PoseWithCovariance, TwistWithCovariance
 
@@ -197,7 +197,7 @@ class VisualOdometry(Plugin):
 
     def send(self, stamp: int, result: FrameResult) -> None:
         p, b = self.params, self.base_from_cam
-        base = b @ RigidTransform.from_matrix(result.pose) @ b.inverse()
+        base = base_pose(b, result.pose)
         # The camera's (position, rotation) covariance in the first camera frame, turned into the
         # odom frame (base_link at the first pair); the lever arm's share is left out (first order).
         r = b.as_matrix()[:3, :3]

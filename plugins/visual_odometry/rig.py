@@ -4,10 +4,14 @@ read from the pair's CameraInfo (ROS convention: the right P[0, 3] = −fx · ba
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from sojourn.schemas import CameraInfo
+
+if TYPE_CHECKING:
+    from sojourn.core.transforms import RigidTransform
 
 
 class RigError(ValueError):
@@ -62,3 +66,11 @@ class StereoRig:
         x = (pixels[:, 0] - k[0, 2]) / k[0, 0]
         y = (pixels[:, 1] - k[1, 2]) / k[1, 1]
         return np.column_stack([x * depth, y * depth, depth])
+
+
+def base_pose(base_from_cam: "RigidTransform", camera_pose: np.ndarray) -> "RigidTransform":
+    """The odometry's camera pose (4×4, in the first camera frame) as the rover's: base_link's pose
+    in the frame base_link had at the first pair."""
+    from sojourn.core.transforms import RigidTransform
+
+    return base_from_cam @ RigidTransform.from_matrix(camera_pose) @ base_from_cam.inverse()
