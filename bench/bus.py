@@ -22,6 +22,10 @@ default indirect callback thread), as ``_Subscription`` does.
   ``codec.encode`` and decodes and validates each reply with ``codec.decode(payload, Type)``.
   raw: the echo is a plain Zenoh subscriber that republishes ``sample.payload``; the ping side
   puts the same, already encoded bytes and only waits for the reply sample.
+* where the round trip goes (latency only): ``parse`` and ``typed`` echo and ping like raw-read
+  (plain Zenoh callbacks that copy each payload out) and also parse the fields JSON and map the
+  arrays without validating (parse), or decode and encode with sojourn's codec (typed), so
+  raw → raw-read → parse → typed → sojourn each add one piece of work.
 * throughput: a sender process publishes as fast as it can; the receiver counts messages over a
   fixed window after a warm-up that starts at the first message it receives. sojourn: the
   sender is a Plugin calling ``self.publish`` in a loop (so it encodes every message), the
@@ -37,6 +41,7 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import math
 import os
 import queue
 import signal
@@ -49,10 +54,11 @@ import uuid
 from typing import Any
 
 import numpy as np
+from pydantic_core import from_json
 
 from sojourn.core import bus, codec
 from sojourn.core.message import Message
-from sojourn.core.node import NodeRuntime
+from sojourn.core.node import NodeRuntime, tune_allocator
 from sojourn.core.plugin import Input, Output, Plugin
 from sojourn.schemas import Clock, Header, Image, LaserScan
 
@@ -62,6 +68,12 @@ PAYLOADS = ("small", "scan", "image")
 # raw-read: plain Zenoh that copies each received payload into Python bytes, as a program that
 # uses the data must; sojourn: typed messages through plugins.
 PATHS = ("raw", "raw-read", "sojourn")
+# Latency only, to show where sojourn's round trip goes (each adds one thing to the one before):
+# parse: each side parses the fields JSON and maps the arrays of what it receives (no message
+# object, no validation, the echo returns the bytes it got), the least Python work that gives a
+# program typed fields; typed: sojourn's codec on both sides (decode with validation, encode) run
+# in Zenoh's callback, without the plugin runtime (queue, node thread, dispatch).
+DIAG_PATHS = ("parse", "typed")
 TYPES: dict[str, type[Message]] = {"small": Clock, "scan": LaserScan, "image": Image}
 SINK_QUEUE_BYTES = 512 * 1024 * 1024  # the throughput sink's input queue may hold this much
 
@@ -146,10 +158,36 @@ class BenchEcho(Plugin):
         _emit("READY")
 
 
+def parse_only(payload: bytes) -> tuple[Any, list[np.ndarray]]:
+    """The fields and arrays of a sojourn payload, parsed but neither validated nor made a message."""
+    _name, table, at, size = codec._table(payload)
+    body = at + size + -(at + size) % 8
+    return from_json(payload[at:at + size]), [
+        np.frombuffer(payload, dtype=dt, count=math.prod(shape), offset=body + off) for dt, shape, off in table]
+
+
 def role_echo(a: argparse.Namespace) -> int:
     if a.path == "sojourn":
         return _run_node(BenchEcho, "echo", a.ns, a.endpoint)
     session = bus.open_peer(a.endpoint)
+    if a.path in DIAG_PATHS:
+        tune_allocator()  # these stand for sojourn processes, which all tune it
+        keep = []
+        for p in PAYLOADS:
+            pub, T = session.declare_publisher(f"{a.ns}/pong_{p}"), TYPES[p]
+            if a.path == "typed":
+                def echo(s, pub=pub, T=T) -> None:
+                    pub.put(codec.encode(codec.decode(s.payload.to_bytes(), T)))
+            else:
+                def echo(s, pub=pub) -> None:
+                    payload = s.payload.to_bytes()
+                    parse_only(payload)
+                    pub.put(payload)
+            keep.append((pub, session.declare_subscriber(f"{a.ns}/ping_{p}", echo)))
+        _emit("READY")
+        STOP.wait()
+        session.close()
+        return 0
     read = a.path == "raw-read"  # a raw Zenoh program that uses what it receives copies it out first
     keep = []
     for p in PAYLOADS:
@@ -163,7 +201,9 @@ def role_echo(a: argparse.Namespace) -> int:
 
 
 def role_ping(a: argparse.Namespace) -> int:
-    sojourn = a.path == "sojourn"
+    sojourn = a.path in ("sojourn", "typed")  # these encode each ping and decode each reply
+    if sojourn or a.path == "parse":
+        tune_allocator()  # the ping stands for a sojourn node
     session = bus.open_peer(a.endpoint)
     try:
         for p in a.payloads.split(","):
@@ -172,7 +212,7 @@ def role_ping(a: argparse.Namespace) -> int:
             n, warm = (a.n_image, a.warm_image) if p == "image" else (a.n, a.warm)
             replies: queue.SimpleQueue = queue.SimpleQueue()
             pub = session.declare_publisher(f"{a.ns}/ping_{p}")
-            if sojourn or a.path == "raw-read":  # copy the payload out, as a node's input does
+            if a.path != "raw":  # copy the payload out, as a node's input does
                 sub = session.declare_subscriber(f"{a.ns}/pong_{p}", lambda s: replies.put(s.payload.to_bytes()))
             else:
                 sub = session.declare_subscriber(f"{a.ns}/pong_{p}", lambda s: replies.put(s.payload))
@@ -186,6 +226,8 @@ def role_ping(a: argparse.Namespace) -> int:
                     return None
                 if sojourn:
                     codec.decode(reply, T)
+                elif a.path == "parse":
+                    parse_only(reply)
                 return time.perf_counter_ns() - t0
 
             # Until the echo's subscriber is known here, pings go nowhere: retry, then drain.
@@ -478,8 +520,9 @@ def main_bench(a: argparse.Namespace) -> int:
     try:
         for i in range(a.repeat):
             paths = PATHS if i % 2 == 0 else PATHS[::-1]  # alternate who goes first
-            run: dict = {path: {p: {} for p in a.payloads} for path in paths}
-            for path in paths:
+            lat_paths = paths + (DIAG_PATHS if i % 2 == 0 else DIAG_PATHS[::-1])
+            run: dict = {path: {p: {} for p in a.payloads} for path in lat_paths}
+            for path in lat_paths:
                 print(f"[{i + 1}/{a.repeat}] latency {path} ...", file=sys.stderr, flush=True)
                 for p, r in bench.latency(path).items():
                     run[path][p].update(r)
@@ -500,6 +543,9 @@ def main_bench(a: argparse.Namespace) -> int:
     res = {path: {p: {k: statistics.median(run[path][p][k] for run in runs)
                       for k in ("rtt_median_us", "rtt_p99_us", "msgs_s", "dropped")}
                   for p in a.payloads} for path in PATHS}
+    res.update({path: {p: {k: statistics.median(run[path][p][k] for run in runs)
+                           for k in ("rtt_median_us", "rtt_p99_us")}
+                       for p in a.payloads} for path in DIAG_PATHS})
     print()
     print(f"sojourn bus benchmark: {a.repeat} run(s){' (quick)' if a.quick else ''}, "
           f"{os.cpu_count()} CPUs, {time.monotonic() - t_start:.0f} s")
@@ -537,6 +583,17 @@ def main_bench(a: argparse.Namespace) -> int:
             print(f"  run {i + 1}: " + "  ".join(
                 f"{p} lat {run['sojourn'][p]['rtt_median_us'] / run['raw'][p]['rtt_median_us']:.2f}x "
                 f"thr {run['sojourn'][p]['msgs_s'] / max(run['raw'][p]['msgs_s'], 1e-9):.0%}" for p in a.payloads))
+    print()
+    print("where the round trip goes (rtt median, and / raw; each column adds one thing to the one before):")
+    steps = ("raw", "raw-read", "parse", "typed", "sojourn")
+    print(f"  {'payload':<8}" + "".join(f"{s:>18}" for s in steps))
+    for p in a.payloads:
+        raw = res["raw"][p]["rtt_median_us"]
+        print(f"  {p:<8}" + "".join(f"{res[s][p]['rtt_median_us']:>9.0f} µs {res[s][p]['rtt_median_us'] / raw:4.2f}x"
+                                     for s in steps))
+    print("  raw-read: + copying each payload out of Zenoh; parse: + parsing the fields and mapping the arrays "
+          "(no validation, no message);\n  typed: + sojourn's codec (validated message, encode) in Zenoh's callback; "
+          "sojourn: + the plugin runtime")
     print(f"goals: {'all met' if not misses else f'{misses} missed'}")
     return 0
 
@@ -556,7 +613,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--window", type=float, default=3.0, help="throughput window, seconds")
     # internal: children
     ap.add_argument("--role", choices=sorted(ROLES), help=argparse.SUPPRESS)
-    ap.add_argument("--path", choices=PATHS, help=argparse.SUPPRESS)
+    ap.add_argument("--path", choices=PATHS + DIAG_PATHS, help=argparse.SUPPRESS)
     ap.add_argument("--endpoint", help=argparse.SUPPRESS)
     ap.add_argument("--ns", help=argparse.SUPPRESS)
     ap.add_argument("--payload", help=argparse.SUPPRESS)
