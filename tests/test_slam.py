@@ -198,6 +198,15 @@ plugins:
 TOPIC_PRIOR_TF_ODOM = "topic, odom_frame: topic_odom, tf_odom_frame: odom"
 
 
+def _wall_cell(grid: OccupancyGrid) -> int:
+    """The highest occupancy near (4, -2) on the arena's outer wall; -1 off the map."""
+    row = int((-2.0 - grid.info.origin.position.y) / grid.info.resolution)
+    col = int((4.0 - grid.info.origin.position.x) / grid.info.resolution)
+    if not (0 <= row < grid.info.height and 0 <= col < grid.info.width):
+        return -1
+    return int(grid.data[max(row - 2, 0):row + 3, max(col - 2, 0):col + 3].max())
+
+
 @pytest.mark.parametrize("odometry", ["tf", "topic", TOPIC_PRIOR_TF_ODOM])
 def test_slam_plugin_maps_live_and_publishes_pose_path_and_map_to_odom(tmp_path, namespace, port, odometry):
     saved = tmp_path / "saved"
@@ -210,7 +219,10 @@ def test_slam_plugin_maps_live_and_publishes_pose_path_and_map_to_odom(tmp_path,
         maps = Collector(session, f"{namespace}/map", OccupancyGrid)
         binary = Collector(session, f"{namespace}/map_binary", OccupancyGrid)
         paths = Collector(session, f"{namespace}/path", Path)
-        wait_for(lambda: len(maps) >= 3 and len(paths) >= 10, timeout=30, what="maps and paths")
+        # The map fills in as scans arrive (slower under load): wait until the outer wall
+        # (y = -2 in the world, which is the map frame here) is mapped as occupied.
+        wait_for(lambda: len(maps) >= 3 and len(paths) >= 10 and _wall_cell(maps.items[-1]) > 65,
+                 timeout=45, what="maps, paths and the outer wall in the map")
         tf = TfListener(session, namespace)
         correction = tf.lookup("map", "odom", timeout_s=5)
         assert np.all(np.isfinite(correction.translation))
@@ -233,11 +245,7 @@ def test_slam_plugin_maps_live_and_publishes_pose_path_and_map_to_odom(tmp_path,
         assert grid.header.frame_id == "map" and grid.info.resolution == 0.05
         assert set(np.unique(binary.items[-1].data)) <= {0, 100}
         assert np.any(grid.data > 65) and np.any((grid.data >= 0) & (grid.data < 35))
-        # The outer wall (y = -2 in the world, which is the map frame here) is in the map.
-        row = int((-2.0 - grid.info.origin.position.y) / grid.info.resolution)
-        col = int((4.0 - grid.info.origin.position.x) / grid.info.resolution)
-        assert 0 <= row < grid.info.height and 0 <= col < grid.info.width, (row, col, grid.info)
-        assert grid.data[max(row - 2, 0):row + 3, max(col - 2, 0):col + 3].max() > 65
+        assert _wall_cell(grid) > 65
         path = paths.items[-1]
         assert len(path.poses) >= 10 and path.header.frame_id == "map"
         stamps = [p.header.stamp for p in path.poses]
