@@ -32,12 +32,13 @@ def _save(fig, out: str | Path) -> Path:
     return out
 
 
-def trajectories(out: str | Path, truth: Trajectory, estimates: list[Trajectory], grid: GridMap | None = None,
-                 world: str | None = None, start: RigidTransform | None = None) -> Path:
-    """Top view of ``truth`` and ``estimates``, all in the start frame (the truth's first pose,
-    where the map and odom frames begin). Over ``grid`` (a map in that frame) if given; else, with
-    ``world`` and ``start`` (the start frame's pose in the world), over the world's rocks, in the
-    world frame."""
+def trajectories(out: str | Path, truth: Trajectory | None, estimates: list[Trajectory],
+                 grid: GridMap | None = None, world: str | None = None,
+                 start: RigidTransform | None = None) -> Path:
+    """Top view of ``truth`` (None: a run without one) and ``estimates``, all in the start frame
+    (the truth's first pose, where the map and odom frames begin). Over ``grid`` (a map in that
+    frame) if given; else, with ``world`` and ``start`` (the start frame's pose in the world), over
+    the world's rocks, in the world frame."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(9, 7), dpi=110)
     to_plot = start if (grid is None and world and start is not None) else RigidTransform.identity()
@@ -48,14 +49,16 @@ def trajectories(out: str | Path, truth: Trajectory, estimates: list[Trajectory]
         from sojourn.plugins.mars_world.plot import draw_rocks
         draw_rocks(ax, world)
     frame = "map / start frame" if grid is not None else ("world" if world else "start frame")
-    gt = to_plot.apply(truth.positions)[:, :2]
-    ax.plot(gt[:, 0], gt[:, 1], color="black", lw=1.6, label=f"ground truth ({truth.name})")
-    points = [gt]
+    points = []
+    if truth is not None:
+        gt = to_plot.apply(truth.positions)[:, :2]
+        ax.plot(gt[:, 0], gt[:, 1], color="black", lw=1.6, label=f"ground truth ({truth.name})")
+        points.append(gt)
     for colour, est in zip(COLOURS * 4, estimates):
         xy = to_plot.apply(est.positions)[:, :2]
         points.append(xy)
         ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.2, ls="--", label=est.name)
-    ax.plot(*gt[0], "go", label="start")
+    ax.plot(*points[0][0], "go", label="start")
     if grid is not None:                       # the whole map is in view, as the thesis's appendices show it
         left, right, bottom, top = grid.extent
         points.append(np.array([[left, bottom], [right, top]]))

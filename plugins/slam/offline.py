@@ -81,8 +81,25 @@ def write_outputs(slam: Slam2D, outdir: Path, truth: PoseTrack | None = None):
     outdir.mkdir(parents=True, exist_ok=True)
     write_trajectory(outdir / "trajectory.tum", stamps, poses)
     write_map(outdir / "map", grid.to_occupancy(), grid.res, tuple(grid.origin))
-    plot(outdir / "map.png", grid, poses, _truth_in_map(truth, stamps) if truth is not None else None)
+    plot(outdir / "map.png", grid, stamps, poses, truth)
     return grid
+
+
+def plot(path: Path, grid, stamps: np.ndarray, poses: np.ndarray, truth: PoseTrack | None) -> None:
+    """The map with the SLAM's trajectory, and the ground truth where there is one, as
+    ``sojourn eval`` and ``sojourn experiment`` draw theirs."""
+    from sojourn.plugins.evaluator import Trajectory
+    from sojourn.plugins.evaluator.occupancy_map import GridMap
+    from sojourn.plugins.evaluator.plot import trajectories
+
+    slam = Trajectory.from_planar(stamps, poses, frame="map", name="SLAM")
+    reference = None
+    if truth is not None:
+        planar = _truth_in_map(truth, stamps)
+        known = np.isfinite(planar).all(axis=1)
+        if known.any():
+            reference = Trajectory.from_planar(stamps[known], planar[known], frame="map", name="recorded")
+    trajectories(path, reference, [slam], GridMap(grid.to_occupancy(), grid.res, tuple(grid.origin)))
 
 
 def write_trajectory(path: Path, stamps: np.ndarray, poses: np.ndarray) -> None:
@@ -98,28 +115,3 @@ def _truth_in_map(truth: PoseTrack, stamps: np.ndarray) -> np.ndarray:
     start = truth.at(int(truth.stamps[0]))
     rows = [truth.at(int(s)) for s in stamps]
     return np.array([between(start, r) if r is not None else (np.nan,) * 3 for r in rows])
-
-
-def plot(path: Path, grid, poses: np.ndarray, truth: np.ndarray | None) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    occ = grid.probability()
-    occ[~grid.known] = 0.5
-    h, w = occ.shape
-    lo = grid.origin
-    fig, ax = plt.subplots(figsize=(8, 8 * max(h, 1) / max(w, 1) + 0.5))
-    ax.imshow(1 - occ, cmap="gray", vmin=0, vmax=1, origin="lower",
-              extent=[lo[0], lo[0] + w * grid.res, lo[1], lo[1] + h * grid.res])
-    if truth is not None:
-        ax.plot(truth[:, 0], truth[:, 1], color="tab:green", lw=1.5, label="ground truth")
-    ax.plot(poses[:, 0], poses[:, 1], color="tab:red", lw=1.2, label="SLAM")
-    ax.set_xlabel("x in map [m]")
-    ax.set_ylabel("y in map [m]")
-    ax.legend(loc="upper right")
-    ax.set_aspect("equal")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
