@@ -13,11 +13,10 @@ import yaml
 from conftest import Collector, joined, run_file, sojourn, start, stop_launcher, wait_for
 from planar_world import BEAMS, World, between, compose, drifting_odometry, loop_path, scan_at
 from sojourn.core.tf import TfListener
-from sojourn.core.tf_buffer import TransformError
 from sojourn.plugins.slam.mapfile import MapError, read_map, write_map
 from sojourn.plugins.slam.scan import Scan, ScanConfig
 from sojourn.plugins.slam.slam import Slam2D, SlamConfig
-from sojourn.schemas import Odometry, OccupancyGrid, Path
+from sojourn.schemas import Odometry, OccupancyGrid, Path, TFMessage
 
 MOUNT = np.array([0.2, 0.0, 0.0])
 STEP_NS = 100_000_000
@@ -219,6 +218,7 @@ def test_slam_plugin_maps_live_and_publishes_pose_path_and_map_to_odom(tmp_path,
         maps = Collector(session, f"{namespace}/map", OccupancyGrid)
         binary = Collector(session, f"{namespace}/map_binary", OccupancyGrid)
         paths = Collector(session, f"{namespace}/path", Path)
+        tf_msgs = Collector(session, f"{namespace}/tf", TFMessage)
         # The map fills in as scans arrive (slower under load): wait until the outer wall
         # (y = -2 in the world, which is the map frame here) is mapped as occupied.
         wait_for(lambda: len(maps) >= 3 and len(paths) >= 10 and _wall_cell(maps.items[-1]) > 65,
@@ -230,17 +230,19 @@ def test_slam_plugin_maps_live_and_publishes_pose_path_and_map_to_odom(tmp_path,
         assert pose.header.frame_id == "map" and pose.child_frame_id == "base_link"
         assert pose.pose.covariance[0, 0] > 0
         if odometry == TOPIC_PRIOR_TF_ODOM:
-            # map → odom → base_link on TF puts base_link where the SLAM's pose says.
-            for p in poses.items[-5:]:
-                try:
-                    on_tf = tf.lookup("map", "base_link", p.header.stamp, timeout_s=1)
-                except TransformError:
-                    continue
+            # map → odom → base_link on TF puts base_link where the SLAM's pose says, at the stamps
+            # map → odom was sent for (a scan whose odom → base_link was late gets none, and
+            # between two stamps TF interpolates: across a loop closure that is not the pose).
+            def sent_at() -> set[int]:
+                return {t.header.stamp for m in list(tf_msgs.items) for t in m.transforms
+                        if t.header.frame_id == "map" and t.child_frame_id == "odom"}
+            checked = 0
+            for p in [p for p in list(poses.items)[-20:] if p.header.stamp in sent_at()][-5:]:
+                on_tf = tf.lookup("map", "base_link", p.header.stamp, timeout_s=1)
                 xy = np.array([p.pose.pose.position.x, p.pose.pose.position.y])
                 assert np.linalg.norm(on_tf.translation[:2] - xy) < 0.02, (on_tf.translation, xy)
-                break
-            else:
-                raise AssertionError("map → base_link never on TF at a pose's stamp")
+                checked += 1
+            assert checked, "map → odom never on TF at a pose's stamp"
         grid = maps.items[-1]
         assert grid.header.frame_id == "map" and grid.info.resolution == 0.05
         assert set(np.unique(binary.items[-1].data)) <= {0, 100}
