@@ -14,7 +14,7 @@ from conftest import Collector, joined, run_file, sojourn, start, stop_launcher,
 from planar_world import BEAMS, World, between, compose, drifting_odometry, loop_path, scan_at
 from sojourn.core.tf import TfListener
 from sojourn.plugins.slam.mapfile import MapError, read_map, write_map
-from sojourn.plugins.slam.scan import Scan, ScanConfig
+from sojourn.plugins.slam.scan import Scan
 from sojourn.plugins.slam.slam import Slam2D, SlamConfig
 from sojourn.schemas import Odometry, OccupancyGrid, Path, TFMessage
 
