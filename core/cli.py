@@ -138,6 +138,8 @@ def _nodes(session, namespace: str | None) -> list[dict]:
 def cmd_node(a: argparse.Namespace) -> int:
     with _session(a) as s:
         nodes = _nodes(s, a.namespace if a.namespace_given else None)
+    if a.action == "info":
+        return _node_info(a.name, nodes)
     if not nodes:
         print("no nodes up")
         return 0
@@ -145,6 +147,35 @@ def cmd_node(a: argparse.Namespace) -> int:
              f"in: {', '.join(i['key'] for i in n['inputs'].values()) or '-'}  "
              f"out: {', '.join(o['key'] for o in n['outputs'].values()) or '-'}") for n in nodes],
            header=("node", "plugin", "host:pid", "wiring"))
+    return 0
+
+
+def _node_info(name: str | None, nodes: list[dict]) -> int:
+    """Like `rosnode info`: what one node is, its wiring with message counts, timers and params."""
+    if not name:
+        return _fail("node info needs a NAME (or NAMESPACE/NAME)")
+    found = [n for n in nodes if name in (n["name"], f"{n['namespace']}/{n['name']}")]
+    if len(found) != 1:
+        up = ", ".join(f"{n['namespace']}/{n['name']}" for n in nodes) or "none"
+        what = "no node" if not found else "more than one node (give NAMESPACE/NAME)"
+        return _fail(f"{what} named {name!r}; up: {up}", 1)
+    n = found[0]
+    import yaml
+    up_s = (time.time_ns() - n["started_ns"]) * 1e-9 if n.get("started_ns") else None
+    print(f"node: {n['namespace']}/{n['name']}\nplugin: {n['plugin']}\nhost: {n['host']}  pid: {n['pid']}"
+          + (f"  up: {up_s:.0f} s" if up_s is not None else "") + f"\nclock: {n['clock']}")
+    print("inputs:")
+    _table([(f"  {port}", i["key"], i["type"], f"received {i['received']}", f"dropped {i['dropped']}",
+             f"invalid {i['invalid']}", f"queue {i.get('queue', '?')}") for port, i in n["inputs"].items()]
+           or [("  -",)])
+    print("outputs:")
+    _table([(f"  {port}", o["key"], o["type"], f"published {o['published']}") for port, o in n["outputs"].items()]
+           or [("  -",)])
+    if n.get("timers"):
+        print("timers: " + ", ".join(f"every {t:g} s" for t in n["timers"]))
+    if n.get("params"):
+        print("params:\n" + "".join(f"  {line}\n" for line in
+                                     yaml.safe_dump(n["params"], sort_keys=False).splitlines()), end="")
     return 0
 
 
@@ -428,8 +459,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     li.add_argument("what", choices=["plugins", "types"])
     li.set_defaults(func=cmd_list)
 
-    n = sub.add_parser("node", help="nodes that are up")
-    n.add_argument("action", choices=["list"])
+    n = sub.add_parser("node", help="nodes that are up, or one node's wiring, counts and params")
+    n.add_argument("action", choices=["list", "info"])
+    n.add_argument("name", nargs="?", help="info: the node's name, or NAMESPACE/NAME")
     _bus_args(n)
     n.set_defaults(func=cmd_node)
 

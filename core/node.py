@@ -121,7 +121,8 @@ class _Subscription:
 
     def stats(self) -> dict[str, Any]:
         return {"key": self.key, "type": self.type.__type_name__ if self.type else "*",
-                "received": self.received, "dropped": self.dropped, "invalid": self.invalid}
+                "received": self.received, "dropped": self.dropped, "invalid": self.invalid,
+                "queue": self.depth, "queue_bytes": self.max_bytes}
 
 
 class _Output:
@@ -321,6 +322,8 @@ class NodeRuntime:
             "clock": self.clock.source,
             "inputs": {s.name: s.stats() for s in self._subs},
             "outputs": outputs,
+            "timers": sorted(t[2] * 1e-9 for t in list(self._timers)),
+            "params": self.params.model_dump(mode="json"),
         }
 
     def _close(self) -> None:

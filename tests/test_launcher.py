@@ -83,6 +83,17 @@ def test_graph_from_yaml_messages_tf_tools_and_clean_stop(graph):
     # ROS-like tools.
     out = sojourn("node", "list", "--connect", endpoint)
     assert all(f"{ns}/{n}" in out.stdout for n in ("tf", "scanner", "monitor", "relay")), out.stdout
+    # `node info` (rosnode info): the scanner's wiring with counts, its timer and its params.
+    out = sojourn("node", "info", "scanner", "-n", ns, "--connect", endpoint)
+    assert out.returncode == 0, out.stdout
+    assert "plugin: synthetic_scan" in out.stdout and f"{ns}/scan" in out.stdout and "published" in out.stdout
+    assert "every 0.05 s" in out.stdout and "rate_hz: 20" in out.stdout and "beams: 180" in out.stdout, out.stdout
+    monitor = sojourn("node", "info", f"{ns}/monitor", "--connect", endpoint).stdout
+    received = [int(w) for line in monitor.splitlines() if f"{ns}/scan" in line
+                for a, w in zip(line.split(), line.split()[1:]) if a == "received"]
+    assert received and received[0] > 0, monitor
+    out = sojourn("node", "info", "nobody", "-n", ns, "--connect", endpoint)
+    assert out.returncode == 1 and "no node named 'nobody'" in out.stdout and f"{ns}/relay" in out.stdout, out.stdout
     out = sojourn("topic", "list", "--connect", endpoint)
     assert f"{ns}/scan" in out.stdout and "sojourn/LaserScan" in out.stdout and f"{ns}/tf " in out.stdout
     out = sojourn("topic", "echo", f"{ns}/odom", "-c", "1", "--connect", endpoint, timeout=20)
