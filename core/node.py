@@ -323,8 +323,14 @@ class NodeRuntime:
             "inputs": {s.name: s.stats() for s in self._subs},
             "outputs": outputs,
             "timers": sorted(t[2] * 1e-9 for t in list(self._timers)),
-            "params": self.params.model_dump(mode="json"),
+            "params": self._params_json(),
         }
+
+    def _params_json(self) -> dict[str, Any]:
+        try:
+            return self.params.model_dump(mode="json")
+        except ValueError as e:  # a third-party field pydantic cannot write as JSON: say so, keep the rest
+            return {"(unavailable)": str(e).splitlines()[0]}
 
     def _close(self) -> None:
         for name in ("_token", "_info"):
