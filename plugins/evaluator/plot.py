@@ -69,7 +69,7 @@ def trajectories(out: str | Path, truth: Trajectory | None, estimates: list[Traj
     ax.set_aspect("equal")
     ax.set_xlabel(f"x (m, {frame})")
     ax.set_ylabel(f"y (m, {frame})")
-    ax.set_title("Trajectories and ground truth")
+    ax.set_title(("Trajectories" if len(estimates) > 1 else "Trajectory") + (" and ground truth" if truth is not None else ""))
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     path = _save(fig, out)
