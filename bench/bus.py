@@ -41,7 +41,6 @@ from __future__ import annotations
 import argparse
 import collections
 import json
-import math
 import os
 import queue
 import signal
@@ -159,11 +158,9 @@ class BenchEcho(Plugin):
 
 
 def parse_only(payload: bytes) -> tuple[Any, list[np.ndarray]]:
-    """The fields and arrays of a sojourn payload, parsed but neither validated nor made a message."""
-    _name, table, at, size = codec._table(payload)
-    body = at + size + -(at + size) % 8
-    return from_json(payload[at:at + size]), [
-        np.frombuffer(payload, dtype=dt, count=math.prod(shape), offset=body + off) for dt, shape, off in table]
+    """The fields (parsed JSON) and arrays of a sojourn payload, neither validated nor made a message."""
+    _name, fields, arrays = codec.split(payload)
+    return from_json(fields), arrays
 
 
 def role_echo(a: argparse.Namespace) -> int:

@@ -71,24 +71,40 @@ def decode(payload: bytes | memoryview, expected: type[Message] | None = None) -
             cls = expected
         else:
             cls = message_type(name)
-        body = fields_at + fields_len
-        body += -body % _ALIGN
-        arrays, size = [], len(payload)
-        for dtype, shape, offset in table:
-            dt = _DTYPES.get(dtype) or _dtype(dtype)
-            count = math.prod(shape)
-            if offset < 0 or count < 0 or body + offset + count * dt.itemsize > size:
-                raise DecodeError("array data runs past the end of the payload")
-            arr = np.frombuffer(payload, dtype=dt, count=count, offset=body + offset)
-            arrays.append(arr if len(shape) == 1 else arr.reshape(shape))
         return cls.model_validate_json(bytes(payload[fields_at:fields_at + fields_len]),
-                                       context={WIRE_ARRAYS_IN: arrays})
+                                       context={WIRE_ARRAYS_IN: _arrays(payload, table, fields_at + fields_len)})
     except DecodeError:
         raise
     except ValidationError as e:
         raise DecodeError(f"invalid {name}: {_short(e)}") from None
     except (KeyError, TypeError, ValueError, IndexError) as e:
         raise DecodeError(f"corrupt payload: {type(e).__name__}: {e}") from None
+
+
+def split(payload: bytes | memoryview) -> tuple[str, bytes, list[np.ndarray]]:
+    """The type name, the fields JSON (arrays as ``{"$nd": i}``) and the arrays of a payload,
+    neither validated nor made a message (``bench/bus.py`` measures what this much costs)."""
+    name, table, fields_at, fields_len = _table(payload)
+    try:
+        return name, bytes(payload[fields_at:fields_at + fields_len]), _arrays(payload, table, fields_at + fields_len)
+    except DecodeError:
+        raise
+    except (KeyError, TypeError, ValueError, IndexError) as e:
+        raise DecodeError(f"corrupt payload: {type(e).__name__}: {e}") from None
+
+
+def _arrays(payload: bytes | memoryview, table: list, fields_end: int) -> list[np.ndarray]:
+    """Each array of the table, mapped onto the payload without a copy."""
+    body = fields_end + -fields_end % _ALIGN
+    arrays, size = [], len(payload)
+    for dtype, shape, offset in table:
+        dt = _DTYPES.get(dtype) or _dtype(dtype)
+        count = math.prod(shape)
+        if offset < 0 or count < 0 or body + offset + count * dt.itemsize > size:
+            raise DecodeError("array data runs past the end of the payload")
+        arr = np.frombuffer(payload, dtype=dt, count=count, offset=body + offset)
+        arrays.append(arr if len(shape) == 1 else arr.reshape(shape))
+    return arrays
 
 
 def _dtype(name: str) -> np.dtype:

@@ -88,6 +88,16 @@ def test_decode_rejects_corrupt_and_wrong_payloads():
         codec.decode(good, m.Image)
 
 
+def test_split_gives_the_parts_unvalidated_and_rejects_a_torn_payload():
+    cloud = samples()[12]
+    name, fields, arrays = codec.split(codec.encode(cloud))
+    assert name == "sojourn/PointCloud" and b'"points":{"$nd":0}' in fields
+    assert len(arrays) == 3 and np.array_equal(arrays[0], cloud.points)
+    assert {a.dtype for a in arrays[1:]} == {np.dtype(np.float32), np.dtype(np.uint16)}
+    with pytest.raises(codec.DecodeError, match="past the end"):
+        codec.split(codec.encode(cloud)[:-100])
+
+
 @settings(max_examples=150, derandomize=True, deadline=None)
 @given(st.binary(max_size=300))
 def test_random_bytes_never_escape_as_anything_but_decode_error(data):
