@@ -12,6 +12,7 @@ import textwrap
 import threading
 import time
 import uuid
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -140,6 +141,43 @@ def joined(port: int, namespace: str, *nodes: str) -> zenoh.Session:
     session = wait_for(lambda: _try_open(f"tcp/127.0.0.1:{port}"), timeout=15, what="the launcher's bus")
     wait_for(lambda: set(nodes) <= alive_nodes(session, namespace), timeout=30, what=f"{', '.join(nodes)} up")
     return session
+
+
+class Launched:
+    """A launch file's run joined by the test: ``proc`` (the launcher), ``session`` (a peer on its
+    bus), ``out`` (the launcher's output, once it ended)."""
+
+    def __init__(self, proc: subprocess.Popen, namespace: str):
+        self.proc, self.namespace = proc, namespace
+        self.session: zenoh.Session | None = None
+        self.out: str | None = None
+        self._deferred: list = []
+
+    def defer(self, stop) -> None:
+        """Call ``stop`` on leaving, before the session closes (last deferred, first called)."""
+        self._deferred.append(stop)
+
+    def finish(self, timeout: float) -> str:
+        """Wait for the run to end by itself; its output."""
+        self.out = self.proc.communicate(timeout=timeout)[0]
+        return self.out
+
+
+@contextmanager
+def launched(tmp_path, namespace: str, port: int, body: str, *nodes: str):
+    """Launch ``body`` (see run_file) and join its bus once ``nodes`` are up; on leaving, close the
+    session and stop the launcher (SIGINT) unless it ended already, keeping its output."""
+    run = Launched(start("launch", str(run_file(tmp_path, namespace, port, body))), namespace)
+    try:
+        run.session = joined(port, namespace, *nodes)
+        yield run
+    finally:
+        for stop in reversed(run._deferred):
+            stop()
+        if run.session is not None:
+            run.session.close()
+        if run.out is None:
+            run.out = stop_launcher(run.proc) if run.proc.poll() is None else run.proc.communicate()[0]
 
 
 def alive_nodes(session, ns) -> set[str]:

@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import Collector, GroundTruth, joined, run_file, start, stop_launcher, wait_for
+from conftest import Collector, GroundTruth, launched, wait_for
 from test_mars_world import TINY, tiny_world
 from sojourn.core.tf import TfListener
 from sojourn.core.transforms import RigidTransform
@@ -274,10 +274,8 @@ plugins:
 def test_depth_camera_process_sees_the_rock_from_the_ground_truth_pose(tmp_path, namespace, port):
     world = tmp_path / "tiny.yaml"
     world.write_text(TINY)
-    proc = start("launch", str(run_file(tmp_path, namespace, port, LAUNCH.format(world=world))))
-    session, sender = None, None
-    try:
-        session = joined(port, namespace, "tf", "depth_camera")
+    with launched(tmp_path, namespace, port, LAUNCH.format(world=world), "tf", "depth_camera") as run:
+        session = run.session
         clouds = Collector(session, f"{namespace}/points", PointCloud)
         depths = Collector(session, f"{namespace}/depth", Image)
         infos = Collector(session, f"{namespace}/camera_info", CameraInfo)
@@ -290,7 +288,7 @@ def test_depth_camera_process_sees_the_rock_from_the_ground_truth_pose(tmp_path,
         assert len(clouds) == 0  # no pose yet: no frame
 
         base = RigidTransform.from_xyz_yaw(1.0, 0.0, 0.065, 0.0)
-        sender = GroundTruth(session, namespace, base)  # the simulator's ground truth, at 50 Hz
+        run.defer(GroundTruth(session, namespace, base).stop)  # the simulator's ground truth, at 50 Hz
         wait_for(lambda: len(clouds) >= 2 and len(depths) >= 1 and len(infos) >= 1, timeout=10, what="two frames")
         cloud, image, info = clouds.items[-1], depths.items[-1], infos.items[-1]
         assert cloud.header.frame_id == image.header.frame_id == info.header.frame_id == "depth_camera_optical_frame"
@@ -304,13 +302,7 @@ def test_depth_camera_process_sees_the_rock_from_the_ground_truth_pose(tmp_path,
         assert image.data[45, 80] == pytest.approx(want, abs=4 * 0.0025 * want**2 + 0.01)
         world_pts = (base @ mount @ optical).apply(cloud.points.astype(np.float64))
         assert np.mean(on_rock(world_pts, 0.15) | (np.abs(world_pts[:, 2]) < 0.05)) > 0.99
-    finally:
-        if sender is not None:
-            sender.stop()
-        if session is not None:
-            session.close()
-        out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
-    assert out.count("skipping frames") == 1, out  # logged once while there was no pose
+    assert run.out.count("skipping frames") == 1, run.out  # logged once while there was no pose
 
 
 STEREO_LAUNCH = """
@@ -326,10 +318,8 @@ plugins:
 def test_stereo_camera_process_publishes_the_pair_with_its_calibration(tmp_path, namespace, port):
     world = tmp_path / "tiny.yaml"
     world.write_text(TINY)
-    proc = start("launch", str(run_file(tmp_path, namespace, port, STEREO_LAUNCH.format(world=world))))
-    session, sender = None, None
-    try:
-        session = joined(port, namespace, "tf", "stereo_camera")
+    with launched(tmp_path, namespace, port, STEREO_LAUNCH.format(world=world), "tf", "stereo_camera") as run:
+        session = run.session
         got = {f"{side}/{kind}": Collector(session, f"{namespace}/{side}/{kind}", cls)
                for side in ("left", "right") for kind, cls in (("image_raw", Image), ("camera_info", CameraInfo))}
         tf = TfListener(session, namespace)
@@ -337,7 +327,7 @@ def test_stereo_camera_process_publishes_the_pair_with_its_calibration(tmp_path,
         right = tf.lookup("base_link", "stereo_right_optical_frame", timeout_s=5)
         assert np.allclose(left.translation - right.translation, [0, 0.064, 0])
         base = RigidTransform.from_xyz_yaw(1.0, 0.0, 0.065, 0.0)
-        sender = GroundTruth(session, namespace, base)  # the simulator's ground truth, at 50 Hz
+        run.defer(GroundTruth(session, namespace, base).stop)  # the simulator's ground truth, at 50 Hz
         wait_for(lambda: all(len(c) >= 1 for c in got.values()), timeout=10, what="a stereo pair")
         l_img, r_img = got["left/image_raw"].items[-1], got["right/image_raw"].items[-1]
         assert l_img.encoding == r_img.encoding == "mono8" and l_img.data.shape == (100, 106)
@@ -346,12 +336,3 @@ def test_stereo_camera_process_publishes_the_pair_with_its_calibration(tmp_path,
         r_info = got["right/camera_info"].items[-1]
         assert r_info.p[0, 3] == pytest.approx(-r_info.k[0, 0] * 0.064)
         assert l_img.data.std() > 5 and not np.array_equal(l_img.data, r_img.data)
-    finally:
-        if sender is not None:
-            sender.stop()
-        if session is not None:
-            session.close()
-        if proc.poll() is None:
-            stop_launcher(proc)
-        else:
-            proc.communicate()

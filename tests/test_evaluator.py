@@ -6,13 +6,12 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 
 import cv2
 import numpy as np
 import pytest
 
-from conftest import joined, run_file, sojourn, start, wait_for
+from conftest import launched, sojourn, wait_for
 from sojourn.core import codec
 from sojourn.core.recording import McapRecorder
 from sojourn.core.transforms import quat_from_yaw
@@ -266,10 +265,8 @@ plugins:
 
 def test_evaluator_plugin_publishes_running_statistics_over_zenoh(tmp_path, namespace, port):
     assert Evaluator.description().startswith("Running position error")
-    proc = start("launch", str(run_file(tmp_path, namespace, port, LAUNCH)))
-    session = None
-    try:
-        session = joined(port, namespace, "evaluator")
+    with launched(tmp_path, namespace, port, LAUNCH, "evaluator") as run:
+        session = run.session
         got = []
         sub = session.declare_subscriber(f"{namespace}/evaluation",
                                          lambda s: got.append(codec.decode(s.payload.to_bytes(), PositionErrorStats)))
@@ -288,11 +285,5 @@ def test_evaluator_plugin_publishes_running_statistics_over_zenoh(tmp_path, name
         assert math.isclose(final.mean_norm, want.norm.mean) and math.isclose(final.std_norm, want.norm.std)
         assert math.isclose(final.mean_y, want.y.mean) and math.isclose(final.max_norm, want.norm.max)
         sub.undeclare()
-    finally:
-        if session is not None:
-            session.close()
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=20)
-    assert proc.returncode == 0, out
-    assert "ignoring estimate samples without a stamp or with non-finite poses" in out
+    assert run.proc.returncode == 0, run.out
+    assert "ignoring estimate samples without a stamp or with non-finite poses" in run.out

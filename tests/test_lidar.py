@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import Collector, GroundTruth, joined, run_file, start, stop_launcher, wait_for
+from conftest import Collector, GroundTruth, launched, wait_for
 from test_mars_world import TINY, tiny_world
 from sojourn.core.tf import TfListener
 from sojourn.core.transforms import RigidTransform, quat_from_rpy
@@ -71,10 +71,8 @@ plugins:
 def test_lidar_process_scans_the_rock_from_the_ground_truth_pose(tmp_path, namespace, port):
     world = tmp_path / "tiny.yaml"
     world.write_text(TINY)
-    proc = start("launch", str(run_file(tmp_path, namespace, port, LAUNCH.format(world=world))))
-    session, sender = None, None
-    try:
-        session = joined(port, namespace, "tf", "lidar")
+    with launched(tmp_path, namespace, port, LAUNCH.format(world=world), "tf", "lidar") as run:
+        session = run.session
         scans = Collector(session, f"{namespace}/scan", LaserScan)
         tf = TfListener(session, namespace)
         mount = tf.lookup("base_link", "lidar_link", timeout_s=5)  # latched static transform
@@ -84,7 +82,7 @@ def test_lidar_process_scans_the_rock_from_the_ground_truth_pose(tmp_path, names
         assert len(scans) == 0  # no pose yet: no scan
 
         base = RigidTransform.from_xyz_yaw(1.0, 2.0, 0.065, math.radians(30))
-        sender = GroundTruth(session, namespace, base)  # the simulator's ground truth, at 50 Hz
+        run.defer(GroundTruth(session, namespace, base).stop)  # the simulator's ground truth, at 50 Hz
         wait_for(lambda: len(scans) >= 3, timeout=10, what="three scans")
         scan = scans.items[-1]
         assert scan.header.frame_id == "lidar_link" and len(scan.ranges) == 1000
@@ -99,10 +97,4 @@ def test_lidar_process_scans_the_rock_from_the_ground_truth_pose(tmp_path, names
         # The noise is there: σ ≈ 1 cm between two scans of the same still scene.
         a, c = (s.ranges[hits] for s in scans.items[-2:])
         assert 0.005 < np.std(a - c) / math.sqrt(2) < 0.02
-    finally:
-        if sender is not None:
-            sender.stop()
-        if session is not None:
-            session.close()
-        out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
-    assert out.count("skipping scans") == 1, out  # logged once while there was no pose
+    assert run.out.count("skipping scans") == 1, run.out  # logged once while there was no pose

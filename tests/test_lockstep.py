@@ -5,11 +5,10 @@ that dies is dropped and the run goes on."""
 from __future__ import annotations
 
 import time
-from contextlib import contextmanager
 
 import numpy as np
 
-from conftest import Collector, joined, run_file, start, stop_launcher, wait_for
+from conftest import Collector, Launched, launched, start, stop_launcher, wait_for
 from test_mars_world import TINY
 from sojourn.core import lockstep
 from sojourn.schemas import LaserScan, Odometry, PoseStamped
@@ -45,45 +44,20 @@ plugins:
 END_S = 3.0
 
 
-class Run:
-    """A launch file's run, joined by the test; ``out`` is the launcher's output once it ended."""
-
-    def __init__(self, proc, session, namespace):
-        self.proc, self.session, self.namespace, self.out = proc, session, namespace, None
-
-    def join_lockstep(self):
-        """This test as a lockstep member with no sample before the end: a simulator that waits
-        for `probe` starts only now, once the test's collectors are listening."""
-        return self.session.liveliness().declare_token(lockstep.schedule_key(self.namespace, "probe", 10**12, 0))
-
-    def finish(self, timeout: float) -> str:
-        """Wait for the run to end by itself, and its output."""
-        self.out = self.proc.communicate(timeout=timeout)[0]
-        return self.out
-
-
-@contextmanager
-def launched(tmp_path, namespace, port, body: str, *nodes: str):
-    proc = start("launch", str(run_file(tmp_path, namespace, port, body)))
-    run = Run(proc, None, namespace)
-    try:
-        run.session = joined(port, namespace, "sim", *nodes)
-        yield run
-    finally:
-        if run.session is not None:
-            run.session.close()
-        if run.out is None:
-            run.out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
+def join_lockstep(run: Launched):
+    """This test as a lockstep member with no sample before the end: a simulator that waits for
+    `probe` starts only now, once the test's collectors are listening."""
+    return run.session.liveliness().declare_token(lockstep.schedule_key(run.namespace, "probe", 10**12, 0))
 
 
 def run(tmp_path, namespace, port, lock: bool = True) -> tuple[dict[int, np.ndarray], list[int], str]:
     """One run until sim time END_S: the lidar's ranges by stamp, the slow sampler's stamps, the output."""
     world = tmp_path / "tiny.yaml"
     world.write_text(TINY)
-    with launched(tmp_path, namespace, port, LAUNCH.format(world=world, lockstep=str(lock).lower())) as r:
+    with launched(tmp_path, namespace, port, LAUNCH.format(world=world, lockstep=str(lock).lower()), "sim") as r:
         scans = Collector(r.session, f"{namespace}/scan", LaserScan)
         slow = Collector(r.session, f"{namespace}/sample", PoseStamped)
-        token = r.join_lockstep()
+        token = join_lockstep(r)
         last = lambda c: c.items[-1].header.stamp if len(c) else 0  # noqa: E731
         wait_for(lambda: min(last(scans), last(slow)) >= END_S * 1e9, timeout=40, what=f"samples up to {END_S} s")
         token.undeclare()
@@ -142,9 +116,9 @@ def drive(tmp_path, namespace, port, delay_s: float) -> dict[int, tuple[float, .
     track = tmp_path / "arc.yaml"
     track.write_text("frame: world\nwaypoints:\n" + "".join(
         f"  - [{2 * np.sin(a):.4f}, {2 - 2 * np.cos(a):.4f}]\n" for a in np.linspace(0, 1.5, 12)))
-    with launched(tmp_path, namespace, port, CLOSED_LOOP.format(track=track, delay=delay_s)) as r:
+    with launched(tmp_path, namespace, port, CLOSED_LOOP.format(track=track, delay=delay_s), "sim") as r:
         truth = Collector(r.session, f"{namespace}/ground_truth", Odometry)
-        token = r.join_lockstep()
+        token = join_lockstep(r)
         last = lambda: truth.items[-1].header.stamp if len(truth) else 0  # noqa: E731
         wait_for(lambda: last() >= END_S * 1e9, timeout=60, what=f"the ground truth up to {END_S} s")
         token.undeclare()
@@ -182,9 +156,9 @@ def test_a_command_sent_before_the_controller_was_up_is_asked_for_again(tmp_path
     body = body[:body.index("  - name: controller")]          # no controller in the launch file
     controller = None
     try:
-        with launched(tmp_path, namespace, port, body, "follower") as r:
+        with launched(tmp_path, namespace, port, body, "sim", "follower") as r:
             truth = Collector(r.session, f"{namespace}/ground_truth", Odometry)
-            token = r.join_lockstep()
+            token = join_lockstep(r)
             time.sleep(2.5)                                      # the sim is held at the first command time
             held = truth.items[-1].header.stamp
             assert held <= 200_000_000, held
@@ -205,8 +179,8 @@ def test_a_follower_that_ends_its_track_leaves_the_handshake_without_an_error(tm
     track.write_text("frame: world\nwaypoints:\n  - [0.0, 0.0]\n  - [0.3, 0.0]\n  - [0.6, 0.0]\n")
     body = CLOSED_LOOP.format(track=track, delay=0.0).replace(
         "    plugin: path_follower\n", "    plugin: path_follower\n    required: true\n")
-    with launched(tmp_path, namespace, port, body, "follower") as r:
-        token = r.join_lockstep()
+    with launched(tmp_path, namespace, port, body, "sim", "follower") as r:
+        token = join_lockstep(r)
         out = r.finish(timeout=60)                   # the required follower ends the run at the track's end
         token.undeclare()
     assert "end of the track reached" in out and "lockstep: follower left" in out, out

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from conftest import Collector, joined, run_file, start, stop_launcher, wait_for
+from conftest import Collector, launched, wait_for
 from sojourn.core import codec
 from sojourn.core.tf import TfBroadcaster, to_msg
 from sojourn.core.transforms import RigidTransform, quat_from_rpy
@@ -229,10 +229,8 @@ def test_plugin_turns_a_cloud_with_static_tf_into_a_laserscan(tmp_path, namespac
     base_from_optical = link @ OPTICAL_FROM_LINK
     cloud, _ = scene(np.random.default_rng(9))
     in_optical = transform(cloud, base_from_optical.inverse())
-    proc = start("launch", str(run_file(tmp_path, namespace, port, LAUNCH)))
-    session = None
-    try:
-        session = joined(port, namespace, "rgbd")
+    with launched(tmp_path, namespace, port, LAUNCH, "rgbd") as run:
+        session = run.session
         scans = Collector(session, f"{namespace}/rgbd_scan", LaserScan)
         obstacles = Collector(session, f"{namespace}/obstacles", PointCloud)
         tf = TfBroadcaster(session, namespace, "camera")
@@ -263,22 +261,19 @@ def test_plugin_turns_a_cloud_with_static_tf_into_a_laserscan(tmp_path, namespac
         time.sleep(0.3)   # queue=1: each cloud its own handler call
         send(stamp + 1, in_optical, frame="nowhere")
         time.sleep(0.5)
-        # (An empty cloud cannot be sent: the codec cannot encode a (0, 3) array. Ground alone is
-        # empty after the first stage.)
         stamps = lambda: [s.header.stamp for s in scans.items]   # noqa: E731
         send(stamp + 2, transform(ground_patch(np.random.default_rng(10), n=5000), base_from_optical.inverse()))
         wait_for(lambda: stamp + 2 in stamps(), timeout=5, what="the ground-only cloud's scan")
         time.sleep(0.3)
         send(stamp + 3, np.full((500, 3), np.nan, np.float32))
         wait_for(lambda: stamp + 3 in stamps(), timeout=5, what="the all-NaN cloud's scan")
-        assert sorted(set(stamps())) == [stamp, stamp + 2, stamp + 3]
+        time.sleep(0.3)
+        send(stamp + 4, np.zeros((0, 3), np.float32))             # a frame that saw nothing at all
+        wait_for(lambda: stamp + 4 in stamps(), timeout=5, what="the empty cloud's scan")
+        assert sorted(set(stamps())) == [stamp, stamp + 2, stamp + 3, stamp + 4]
         assert all(np.all(np.isposinf(s.ranges)) for s in scans.items if s.header.stamp > stamp)
-    finally:
-        if session is not None:
-            session.close()
-        out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
-    assert proc.returncode == 0, out
-    assert "no transform base_link ← 'nowhere'" in out, out
+    assert run.proc.returncode == 0, run.out
+    assert "no transform base_link ← 'nowhere'" in run.out, run.out
 
 
 def test_replay_launch_file_runs_a_recording_through_the_plugin(tmp_path):

@@ -17,7 +17,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import run_file, start, wait_for
+from conftest import wait_for
 from sojourn.plugins.rover_controller.kinematics import wheel_commands
 from sojourn.plugins.sim.physics import RoverPhysics
 from sojourn.plugins.sojourner import STEER_JOINTS, WHEEL_JOINTS, RoverGeometry
@@ -142,16 +142,14 @@ plugins:
 
 
 def test_sim_plugin_drives_on_the_bus_and_publishes_clock_ground_truth_joints_and_tf(tmp_path, namespace, port):
-    from conftest import Collector, joined, stop_launcher
+    from conftest import Collector, launched
 
     from sojourn.core import codec
     from sojourn.plugins.sojourner import DriveCommand
     from sojourn.schemas import Clock, JointState, Odometry, TFMessage
 
-    proc = start("launch", str(run_file(tmp_path, namespace, port, SIM_LAUNCH.format())))
-    session = None
-    try:
-        session = joined(port, namespace, "sim")
+    with launched(tmp_path, namespace, port, SIM_LAUNCH.format(), "sim") as run:
+        session = run.session
         clocks = Collector(session, f"{namespace}/clock", Clock)
         truth = Collector(session, f"{namespace}/ground_truth", Odometry)
         joints = Collector(session, f"{namespace}/joint_states", JointState)
@@ -187,9 +185,4 @@ def test_sim_plugin_drives_on_the_bus_and_publishes_clock_ground_truth_joints_an
         pairs = {(t.header.frame_id, t.child_frame_id) for m in tf.items for t in m.transforms}
         assert ("world", "base_link_truth") in pairs and ("bogie_left", "steer_bracket_front_left") in pairs
         assert not any(child == "base_link" for _, child in pairs)   # its parent is the odometry's odom
-    finally:
-        if session is not None:
-            session.close()
-        if proc.poll() is None:
-            out = stop_launcher(proc)
-            assert "Traceback" not in out, out
+    assert "Traceback" not in run.out, run.out

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import Collector, joined, run_file, sojourn, start, stop_launcher, wait_for
+from conftest import Collector, launched, sojourn, wait_for
 from planar_world import BEAMS, World, between, compose, drifting_odometry, loop_path, scan_at
 from sojourn.core.tf import TfListener
 from sojourn.plugins.slam.mapfile import MapError, read_map, write_map
@@ -210,10 +210,8 @@ def _wall_cell(grid: OccupancyGrid) -> int:
 def test_slam_plugin_maps_live_and_publishes_pose_path_and_map_to_odom(tmp_path, namespace, port, odometry):
     saved = tmp_path / "saved"
     body = LAUNCH.replace("ODOMETRY", odometry).replace("SAVE", str(saved))
-    proc = start("launch", str(run_file(tmp_path, namespace, port, body)))
-    session = None
-    try:
-        session = joined(port, namespace, "tf", "rover", "slam")
+    with launched(tmp_path, namespace, port, body, "tf", "rover", "slam") as run:
+        session = run.session
         poses = Collector(session, f"{namespace}/pose", Odometry)
         maps = Collector(session, f"{namespace}/map", OccupancyGrid)
         binary = Collector(session, f"{namespace}/map_binary", OccupancyGrid)
@@ -253,11 +251,7 @@ def test_slam_plugin_maps_live_and_publishes_pose_path_and_map_to_odom(tmp_path,
         stamps = [p.header.stamp for p in path.poses]
         assert stamps == sorted(stamps)
         time.sleep(0.2)
-    finally:
-        if session is not None:
-            session.close()
-        out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
-    assert "Traceback" not in out, out
+    assert "Traceback" not in run.out, run.out
     # On stop the map and the trajectory were saved, and they load back.
     occ, res, _ = read_map(saved / "map.yaml")
     assert res == 0.05 and (occ == 100).any() and (saved / "map.png").exists()

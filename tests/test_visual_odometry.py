@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import Collector, joined, run_file, start, stop_launcher, wait_for
+from conftest import Collector, launched, wait_for
 from sojourn.core import codec
 from sojourn.core.tf import TfBroadcaster, TfListener, to_msg
 from sojourn.core.transforms import RigidTransform
@@ -204,10 +204,8 @@ def test_plugin_turns_published_stereo_pairs_into_odometry(world, tmp_path, name
     cfg, renderer = world
     poses = straight(cfg, 6)
     pairs = [renderer.render(p) for p in poses]
-    proc = start("launch", str(run_file(tmp_path, namespace, port, LAUNCH)))
-    session = None
-    try:
-        session = joined(port, namespace, "tf", "vo")
+    with launched(tmp_path, namespace, port, LAUNCH, "tf", "vo") as run:
+        session = run.session
         odom = Collector(session, f"{namespace}/stereo/odom", Odometry)
         p = renderer.params
         TfBroadcaster(session, namespace, "camera").send(
@@ -250,9 +248,5 @@ def test_plugin_turns_published_stereo_pairs_into_odometry(world, tmp_path, name
         tf = TfListener(session, namespace)
         on_tf = tf.lookup("visual_odom", "base_link", timeout_s=5)
         assert np.allclose(on_tf.translation, [got.x, got.y, got.z], atol=1e-6)
-    finally:
-        if session is not None:
-            session.close()
-        out = stop_launcher(proc) if proc.poll() is None else proc.communicate()[0]
-    assert "Traceback" not in out, out
-    assert "dropping 32FC1 images" in out and "the camera_info says 424×400" in out, out
+    assert "Traceback" not in run.out, run.out
+    assert "dropping 32FC1 images" in run.out and "the camera_info says 424×400" in run.out, run.out

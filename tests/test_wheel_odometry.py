@@ -4,14 +4,13 @@ model, time going backwards; and the plugin as a real process over real Zenoh.""
 from __future__ import annotations
 
 import math
-import signal
 import threading
 
 import numpy as np
 import pytest
 
-from conftest import run_file, start, wait_for
-from sojourn.core import bus, codec
+from conftest import launched, wait_for
+from sojourn.core import codec
 from sojourn.core.tf import TfListener
 from sojourn.plugins.sojourner import STEER_JOINTS, WHEEL_JOINTS, RoverGeometry
 from sojourn.plugins.wheel_odometry import WheelOdometry
@@ -199,21 +198,10 @@ plugins:
 """
 
 
-def _open(endpoint: str):
-    try:
-        return bus.open_peer(endpoint)
-    except bus.BusError:
-        return None
-
-
 def test_plugin_over_zenoh_publishes_odometry_and_tf(tmp_path, namespace, port):
     assert WheelOdometry.description().startswith("Dead-reckoning odometry")
-    proc = start("launch", str(run_file(tmp_path, namespace, port, LAUNCH.format())))
-    session = None
-    try:
-        session = wait_for(lambda: _open(f"tcp/127.0.0.1:{port}"), timeout=15, what="the launcher's bus")
-        wait_for(lambda: any(r.ok for r in session.liveliness().get(f"{namespace}/@node/odometry", timeout=1.0)),
-                 timeout=15, what="the odometry node")
+    with launched(tmp_path, namespace, port, LAUNCH.format(), "odometry") as run:
+        session = run.session
         got, lock = [], threading.Lock()
 
         def on_odom(sample):
@@ -250,11 +238,5 @@ def test_plugin_over_zenoh_publishes_odometry_and_tf(tmp_path, namespace, port):
         assert np.allclose(t.translation, [1.0, 1.0, 0.0], atol=1e-9) and math.isclose(t.yaw, math.pi / 2)
         tf.close()
         sub.undeclare()
-    finally:
-        if session is not None:
-            session.close()
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=20)
-    assert proc.returncode == 0, out
-    assert out.count("ignoring joint states without") == 1, out
+    assert run.proc.returncode == 0, run.out
+    assert run.out.count("ignoring joint states without") == 1, run.out
