@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Bus benchmark: round-trip latency and throughput of sojourn against raw Zenoh.
 
-    .venv/bin/python bench/bus.py            # full run (about 1 minute on 2 cores)
+    .venv/bin/python bench/bus.py            # full run (about 75 s on 2 cores)
     .venv/bin/python bench/bus.py --quick    # smoke run
     .venv/bin/python bench/bus.py --repeat 3 # median of 3 runs
 
