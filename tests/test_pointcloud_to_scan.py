@@ -303,3 +303,33 @@ def test_replay_launch_file_runs_a_recording_through_the_plugin(tmp_path):
     for s in scans:
         distance, bearing = OBSTACLES[0]
         assert np.nanmin(s.ranges[beam(P.scan, bearing) - 3: beam(P.scan, bearing) + 4]) == pytest.approx(distance, abs=0.05)
+
+
+def test_compare_fit_finds_where_rgbd_scans_sit_against_the_lidar(tmp_path):
+    """A recording whose 'RGB-D' scans are cast from 0.1 m ahead of the pose they are stamped
+    with: against the LiDAR's map they fit 0.1 m forward, against each other (all shifted alike)
+    they agree."""
+    from planar_world import World, compose, loop_path
+    from test_experiments import NARROW, NS, WIDE, odometry_msg, scan_msg
+
+    from sojourn.core.recording import McapRecorder
+    from sojourn.plugins.pointcloud_to_scan.compare import fit
+    from sojourn.schemas import TFMessage
+
+    path, world, rng = tmp_path / "offset.mcap", World(2), np.random.default_rng(2)
+    with McapRecorder(path) as rec:
+        rec.write("r/tf_static", TFMessage(transforms=[to_msg("base_link", "laser", 0, RigidTransform.identity())]), 0)
+        for i, t in enumerate(loop_path(520)[:200]):
+            stamp = (i + 1) * NS
+            rec.write("r/ground_truth", odometry_msg(stamp, "world", t), stamp)
+            rec.write("r/odom", odometry_msg(stamp, "odom", t), stamp)
+            wide = world.cast(t[:2], WIDE + t[2], 8.0) + rng.normal(0, 0.01, len(WIDE))
+            rec.write("r/scan", scan_msg(stamp, "laser", WIDE, wide, 8.0), stamp)
+            ahead = compose(t, np.array([0.1, 0.0, 0.0]))
+            narrow = world.cast(ahead[:2], NARROW + t[2], 6.0) + rng.normal(0, 0.01, len(NARROW))
+            rec.write("r/rgbd_scan", scan_msg(stamp, "base_link", NARROW, narrow, 6.0), stamp)
+    offsets = fit(str(path), "r", every=10)
+    lidar, previous = (np.median(offsets[k], axis=0) for k in ("lidar_map", "previous_rgbd"))
+    assert len(offsets["lidar_map"]) == 20
+    assert lidar[0] == pytest.approx(0.1, abs=0.03) and abs(lidar[1]) < 0.03 and abs(lidar[2]) < math.radians(1)
+    assert np.all(np.abs(previous[:2]) <= 0.05 + 1e-9) and abs(previous[2]) < math.radians(1)   # a cell at most

@@ -3,6 +3,12 @@
 base_link, and the distance from each RGB-D return to the nearest LiDAR return.
 
     python -m sojourn.plugins.pointcloud_to_scan.compare runs/demo/rgbd_scan.mcap [--namespace rover]
+    python -m sojourn.plugins.pointcloud_to_scan.compare runs/demo/mission.mcap --fit
+
+``--fit`` (a recording with the ground truth) asks what the SLAM would see: where each RGB-D scan
+fits best (the local matcher's correlative search around its true pose) in a map of every LiDAR
+scan laid at its true pose, and in a map of the RGB-D scan before it at its true pose; the offsets
+are in the rover's frame (forward, left, turn).
 
 The two do not see the same things: the LiDAR's beams lie in one plane 0.29 m above the ground, the
 RGB-D scan holds the nearest point 0.05–0.5 m above base_link, so a low rock is in the RGB-D scan
@@ -19,11 +25,64 @@ from sojourn.core.recording import read_messages
 from sojourn.plugins.lidar import Lidar
 
 
+def fit(recording: str, namespace: str, every: int = 10) -> dict[str, np.ndarray]:
+    """Best-fit offsets (forward, left m; turn rad) of every ``every``-th RGB-D scan: against the
+    LiDAR map (``"lidar_map"``) and against the previous RGB-D scan (``"previous_rgbd"``)."""
+    from sojourn.plugins.evaluator.experiments import derive
+    from sojourn.plugins.slam.grid import ProbabilityGrid
+    from sojourn.plugins.slam.matching import LocalMatchConfig, MatchField, correlative_search, transform
+    from sojourn.plugins.slam.pose_graph import between
+    from sojourn.plugins.slam.scan import voxel_filter
+
+    streams = derive(recording, namespace=namespace)
+    if not streams.scans.get("lidar") or not streams.scans.get("rgbd"):
+        raise SystemExit(f"{recording}: --fit needs LiDAR and RGB-D scans (found: {sorted(streams.scans)})")
+    truth = streams.truth
+    yaw = truth.yaw
+
+    def pose(stamp: int) -> np.ndarray:
+        x, y = (np.interp(stamp, truth.stamps, truth.positions[:, i]) for i in (0, 1))
+        return np.array([x, y, np.interp(stamp, truth.stamps, np.unwrap(yaw))])
+
+    def insert(grid, stamp, scan) -> None:
+        p = pose(stamp)
+        grid.insert(transform(p, scan.origin[None])[0], transform(p, scan.hits), transform(p, scan.misses))
+
+    def offset(field, stamp, scan) -> np.ndarray:
+        prior = pose(stamp)
+        best, _ = correlative_search(field, voxel_filter(scan.hits, 0.05), prior, search)
+        return between(prior, best)
+
+    # A wide window; a faint pull to the true pose only breaks ties (a scan sliding along a wall).
+    search = LocalMatchConfig(linear_window=0.4, angular_window=np.radians(3), prior_distance_weight=0.01)
+    inside = [(t, s) for t, s in streams.scans["rgbd"] if truth.stamps[0] <= t <= truth.stamps[-1]]
+    lidar_map = ProbabilityGrid()
+    for stamp, scan in streams.scans["lidar"]:
+        if truth.stamps[0] <= stamp <= truth.stamps[-1]:
+            insert(lidar_map, stamp, scan)
+    field = MatchField(lidar_map, 1.0)
+    out = {"lidar_map": [], "previous_rgbd": []}
+    for k in range(1, len(inside), every):
+        out["lidar_map"].append(offset(field, *inside[k]))
+        previous = ProbabilityGrid()
+        insert(previous, *inside[k - 1])
+        out["previous_rgbd"].append(offset(MatchField(previous, 1.0), *inside[k]))
+    return {k: np.array(v) for k, v in out.items()}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("recording")
     ap.add_argument("--namespace", default="rover")
+    ap.add_argument("--fit", action="store_true", help="best-fit offsets against a LiDAR map (needs the ground truth)")
     a = ap.parse_args()
+    if a.fit:
+        for name, v in fit(a.recording, a.namespace).items():
+            q = np.percentile(v, [25, 50, 75], axis=0)
+            print(f"{len(v)} RGB-D scans against the {name.replace('_', ' ')}: best fit forward "
+                  f"{q[1, 0]:+.3f} m ({q[0, 0]:+.3f}…{q[2, 0]:+.3f}), left {q[1, 1]:+.3f} m, "
+                  f"turn {np.degrees(q[1, 2]):+.2f}° (median, quartiles)")
+        return
     rgbd_key, lidar_key = f"{a.namespace}/rgbd_scan", f"{a.namespace}/scan"
     rgbd, lidar = [], []
     for key, _, _, msg in read_messages(a.recording, [rgbd_key, lidar_key]):
