@@ -206,6 +206,21 @@ def test_projection_takes_the_nearest_point_per_bearing_and_leaves_out_of_range_
     assert np.isfinite(r).sum() == 2
 
 
+def test_projection_can_read_a_percentile_of_each_beams_points():
+    nearest = ScanConfig(angle_min_deg=-10, angle_max_deg=10, angle_increment_deg=1, range_min=0.5, range_max=5)
+    lower = nearest.model_copy(update={"reduce": "percentile", "percentile": 25.0})
+    ahead = np.array([[x, 0, 0.2] for x in (1.4, 1.0, 1.2, 1.3, 1.1)], np.float32)   # five points on beam 10
+    side = np.array([[3 * math.cos(math.radians(5)), 3 * math.sin(math.radians(5)), 0.2]], np.float32)  # one, beam 15
+    pts = np.vstack([ahead, side, [[0.2, 0, 0.1], [9, 0, 0.1]]]).astype(np.float32)  # out of range: left out
+    assert project(pts, nearest)[10] == pytest.approx(1.0)
+    r = project(pts, lower)
+    assert r[10] == pytest.approx(1.1) and r[15] == pytest.approx(3, abs=1e-5) and np.isfinite(r).sum() == 2
+    assert project(pts, lower.model_copy(update={"percentile": 100.0}))[10] == pytest.approx(1.4)
+    assert np.all(np.isposinf(project(pts[:0], lower)))
+    with pytest.raises(ValidationError):
+        ScanConfig(reduce="mean")
+
+
 def test_transform_to_base_link_matches_the_rigid_transform():
     mount = mount_transform((0.26, 0.0, 0.18), 10.0) @ OPTICAL_FROM_LINK
     pts = np.random.default_rng(8).uniform(-5, 5, (100, 3)).astype(np.float32)

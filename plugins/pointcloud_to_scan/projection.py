@@ -2,9 +2,15 @@
 and resampled to bearings, so that the result is a LaserScan like the LiDAR's.
 
 Beam i points at ``angle_min + i · angle_increment`` and reads the range of the nearest point whose
-bearing rounds to it: the nearest is what a planar range sensor would see. A beam with no point
-reads +inf (no return, as the LiDAR's do). Points nearer than ``range_min`` or farther than
-``range_max`` are left out, not reported as -inf/+inf: the camera cannot tell "too near".
+bearing rounds to it: the nearest is what a planar range sensor would see (the thesis's projection,
+and ROS's pointcloud_to_laserscan). A beam with no point reads +inf (no return, as the LiDAR's do).
+Points nearer than ``range_min`` or farther than ``range_max`` are left out, not reported as
+-inf/+inf: the camera cannot tell "too near".
+
+With ``reduce: percentile`` a beam reads a low percentile of its points' ranges instead. Depth
+noise grows with distance (a D435's σ ≈ 0.0025 z²), and the nearest of several noisy points lies
+in front of the surface by more the farther the surface is, so with the nearest point a rock seems
+to recede as the rover approaches it; a percentile is less biased (docs/results.md measures both).
 """
 
 from __future__ import annotations
@@ -12,6 +18,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from sojourn.schemas import Header, LaserScan
@@ -28,6 +36,11 @@ class ScanConfig(BaseModel):
                                        "at 11 m spans 0.25°)")
     range_min: float = Field(0.1, ge=0, description="m; nearer points are left out")
     range_max: float = Field(20.0, gt=0, description="m; farther points are left out (the ROI's 20 m)")
+    reduce: Literal["nearest", "percentile"] = Field("nearest", description="what a beam reads of the points "
+                                                      "on it: the nearest (the thesis's) or a percentile of "
+                                                      "their ranges (less biased by depth noise)")
+    percentile: float = Field(25.0, ge=0, le=100, description="reduce: percentile: the beam reads the point at "
+                              "rank ⌊percentile/100 · (n − 1)⌋ of its n points sorted by range (0 = the nearest)")
 
     @model_validator(mode="after")
     def _consistent(self) -> "ScanConfig":
@@ -51,7 +64,17 @@ def project(points: np.ndarray, cfg: ScanConfig) -> np.ndarray:
     r = np.hypot(x, y)
     beam = np.rint((np.degrees(np.arctan2(y, x)) - cfg.angle_min_deg) / cfg.angle_increment_deg).astype(np.int64)
     ok = (beam >= 0) & (beam < cfg.beams) & (r >= cfg.range_min) & (r <= cfg.range_max)
-    np.minimum.at(ranges, beam[ok], r[ok].astype(np.float32))
+    if cfg.reduce == "nearest":
+        np.minimum.at(ranges, beam[ok], r[ok].astype(np.float32))
+        return ranges
+    beam, r = beam[ok], r[ok]
+    order = np.lexsort((r, beam))                        # by beam, then by range within a beam
+    beam, r = beam[order], r[order]
+    if len(beam) == 0:
+        return ranges
+    first = np.flatnonzero(np.r_[True, beam[1:] != beam[:-1]])
+    count = np.diff(np.r_[first, len(beam)])
+    ranges[beam[first]] = r[first + np.floor(cfg.percentile / 100 * (count - 1)).astype(np.int64)]
     return ranges
 
 

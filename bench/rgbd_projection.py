@@ -1,0 +1,86 @@
+#!/usr/bin/env python
+"""The RGB-D rows of the experiment table under other projections of the depth cloud: the drive of
+a recording (its ground truth and odometries), the depth camera re-rendered along it, the
+pointcloud_to_scan stages with each projection, and the SLAM on each scan stream.
+
+    .venv/bin/python bench/rgbd_projection.py runs/demo/mission.mcap [--seeds 0,1,2]
+        [--reduce nearest,percentile:25,percentile:50]
+
+The re-rendered frames equal the live pipeline's at the same noise seed (seed 0, the camera's
+default: the nearest-point rows match the recording's own table to the last digit), so the table
+shows what the projection alone changes, and across seeds how much the depth noise alone moves
+the rows. Needs the world the recording was made in (--world, default: the packaged one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import numpy as np
+
+from sojourn.core.transforms import RigidTransform
+from sojourn.plugins.depth_camera import DepthCamera, DepthRenderer
+from sojourn.plugins.evaluator.experiments import ODOM_NAMES, derive, slam_on
+from sojourn.plugins.evaluator.metrics import evaluate
+from sojourn.plugins.mars_world.world import build_meshes, load_world, raycasting_scene
+from sojourn.plugins.pointcloud_to_scan import PointCloudToScan, obstacle_points
+from sojourn.plugins.pointcloud_to_scan.projection import project
+from sojourn.plugins.slam.scan import Scan
+from sojourn.plugins.slam.slam import SlamConfig
+
+
+def projections(spec: str) -> dict[str, dict]:
+    """'nearest,percentile:25' → {name: ScanConfig update}."""
+    out = {}
+    for item in spec.split(","):
+        kind, _, value = item.partition(":")
+        out[item] = {"reduce": kind} | ({"percentile": float(value)} if value else {})
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("recording")
+    ap.add_argument("--seeds", default="0,1,2", help="depth noise seeds (the camera's default is 0)")
+    ap.add_argument("--reduce", default="nearest,percentile:25,percentile:50", help="projections to compare")
+    ap.add_argument("--world", default=None, help="world YAML (default: the depth camera's default)")
+    a = ap.parse_args()
+    streams = derive(a.recording)
+    truth, config = streams.truth, SlamConfig()
+    base = PointCloudToScan.Params()
+    variants = {name: base.scan.model_copy(update=u) for name, u in projections(a.reduce).items()}
+    stamps = [s for s, _ in streams.scans.get("rgbd", [])] or list(truth.stamps[::50])
+    stamps = [s for s in stamps if truth.stamps[0] <= s <= truth.stamps[-1]]
+    camera = DepthCamera.Params(**({"world": a.world} if a.world else {}))
+    scene = raycasting_scene(build_meshes(load_world(camera.world)))
+    bearings = np.radians(base.scan.angle_min_deg) + np.arange(base.scan.beams) * np.radians(base.scan.angle_increment_deg)
+    odoms = list(streams.odometry)
+    print(f"{len(stamps)} frames along {a.recording}; rows: mean ‖P_err‖ (m) of RGB-D + "
+          + " / RGB-D + ".join(ODOM_NAMES[o] for o in odoms))
+    print(f"{'seed':>4}  " + "".join(f"{name:>24}" for name in variants))
+    for seed in [int(s) for s in a.seeds.split(",")]:
+        renderer = DepthRenderer(scene, camera.model_copy(update={"seed": seed}))
+        ground, sample = np.random.default_rng(base.ground.seed), np.random.default_rng(base.downsample.seed)
+        scans = {name: [] for name in variants}
+        t0 = time.perf_counter()
+        for stamp in stamps:
+            pose = truth.at(np.array([stamp]))
+            _, points = renderer.render(RigidTransform(pose.positions[0], pose.orientations[0]))
+            obstacles = obstacle_points(points, renderer.base_from_optical, base, ground, sample)
+            for name, cfg in variants.items():
+                scans[name].append((stamp, Scan.from_ranges(project(obstacles, cfg), bearings, config.scan,
+                                                            np.zeros(3), cfg.range_min, cfg.range_max)))
+        cells = []
+        for name in variants:
+            with_scans = dataclasses.replace(streams, scans={"rgbd": scans[name]})
+            errors = [evaluate(truth, slam_on(with_scans, "rgbd", o, config)[0], anchor="estimate").norm.mean
+                      for o in odoms]
+            cells.append(" / ".join(f"{e:.4f}" for e in errors))
+        print(f"{seed:>4}  " + "".join(f"{c:>24}" for c in cells) + f"   ({time.perf_counter() - t0:.0f} s)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
