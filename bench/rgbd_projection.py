@@ -6,10 +6,9 @@ pointcloud_to_scan stages with each projection, and the SLAM on each scan stream
     .venv/bin/python bench/rgbd_projection.py runs/demo/mission.mcap [--seeds 0,1,2]
         [--reduce nearest,percentile:25,percentile:50]
 
-The re-rendered frames equal the live pipeline's at the same noise seed (seed 0, the camera's
-default: the nearest-point rows match the recording's own table to the last digit), so the table
-shows what the projection alone changes, and across seeds how much the depth noise alone moves
-the rows. Needs the world the recording was made in (--world, default: the packaged one).
+At the live run's noise seed (0, the camera's default) the nearest-point rows match the
+recording's own experiment table to the digit, so the table shows what the projection alone
+changes, and across seeds how much the depth noise's draw alone moves the rows. Needs the world the recording was made in (--world, default: the packaged one).
 """
 
 from __future__ import annotations
