@@ -38,11 +38,11 @@ def fit(recording: str, namespace: str, every: int = 10) -> dict[str, np.ndarray
     if not streams.scans.get("lidar") or not streams.scans.get("rgbd"):
         raise SystemExit(f"{recording}: --fit needs LiDAR and RGB-D scans (found: {sorted(streams.scans)})")
     truth = streams.truth
-    yaw = truth.yaw
+    yaw = np.unwrap(truth.yaw)
 
     def pose(stamp: int) -> np.ndarray:
         x, y = (np.interp(stamp, truth.stamps, truth.positions[:, i]) for i in (0, 1))
-        return np.array([x, y, np.interp(stamp, truth.stamps, np.unwrap(yaw))])
+        return np.array([x, y, np.interp(stamp, truth.stamps, yaw)])
 
     def insert(grid, stamp, scan) -> None:
         p = pose(stamp)

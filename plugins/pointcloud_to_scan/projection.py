@@ -16,10 +16,9 @@ to recede as the rover approaches it; a percentile is less biased (docs/results.
 from __future__ import annotations
 
 import math
-
-import numpy as np
 from typing import Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from sojourn.schemas import Header, LaserScan
