@@ -29,6 +29,7 @@ from sojourn.core.message import Message
 from sojourn.core.plugin import Plugin
 
 _WAKE = object()
+_SIGNALLED = object()   # queued by the signal handler: stop (the main loop sets _stop, not the handler)
 LOG_KEY = "log"
 _RATE_LIMIT_S = 5.0
 # glibc's mallopt parameters (malloc.h) and the values a node runs with; see tune_allocator.
@@ -155,6 +156,7 @@ class NodeRuntime:
         self._timers: list[list] = []
         self._timer_seq = 0
         self._stop = threading.Event()
+        self._signalled = False
         self._subs: list[_Subscription] = []
         self._outputs: dict[str, _Output] = {}
         self.keys: dict[str, str] = {}
@@ -216,14 +218,19 @@ class NodeRuntime:
 
     # -- life --------------------------------------------------------------------------------
     def run(self, install_signals: bool = True) -> int:
+        # SIGTERM keeps its default until the session is open: a launcher that dies while this
+        # process is still connecting (its PR_SET_PDEATHSIG is SIGTERM) ends it at once, where a
+        # Python handler could run only once Zenoh's connect gives up (seconds later).
         if install_signals:
-            self._install_signal_handlers()
+            self._install_signal_handlers(signal.SIGINT)
         tune_allocator()
         try:
             self.session = bus.open_peer(self.endpoint)
         except bus.BusError as e:
             self.log.error("%s", e)
             return 3
+        if install_signals:
+            self._install_signal_handlers(signal.SIGTERM)
         status = 0
         plugin = None
         try:
@@ -278,7 +285,9 @@ class NodeRuntime:
                 item = self._ready.get(timeout=0.5 if timeout is None else min(timeout, 0.5))
             except queue.Empty:
                 continue
-            if item is not _WAKE:
+            if item is _SIGNALLED:
+                self._stop.set()
+            elif item is not _WAKE:
                 item.dispatch_one()
 
     def _fire_timers(self) -> float | None:
@@ -345,13 +354,18 @@ class NodeRuntime:
         except zenoh.ZError:
             pass
 
-    def _install_signal_handlers(self) -> None:
+    def _install_signal_handlers(self, *signums: int) -> None:
         def on_signal(signum: int, _frame: Any) -> None:
-            if self._stop.is_set():  # a second signal: the user means it
+            # No locks in here: Python runs a handler between any two bytecodes of the main
+            # thread, also inside an earlier handler's Event.set(), whose lock it then waits for
+            # forever (seen: a node that never exited after SIGINT and its parent's SIGTERM).
+            # SimpleQueue.put is reentrant; the main loop does the rest.
+            if self._signalled:  # a second signal: the user means it
                 os._exit(128 + signum)
-            self.request_stop()
-        signal.signal(signal.SIGINT, on_signal)
-        signal.signal(signal.SIGTERM, on_signal)
+            self._signalled = True
+            self._ready.put(_SIGNALLED)
+        for signum in signums:
+            signal.signal(signum, on_signal)
 
 
 class _BusLogHandler(logging.Handler):

@@ -129,8 +129,9 @@ class SlowSampler(Plugin):
 
 
 class LockstepDriver(Plugin):
-    """A lockstep member that commands every wheel at `wheel_velocity` (rad/s, no steering) at each of
-    its sample times, before acknowledging it: an open-loop drive that is the same in every run."""
+    """A commanding lockstep member that drives every wheel at `wheel_velocity` (rad/s, no steering)
+    from each of its times: an open-loop drive that is the same in every run, however loaded the
+    machine (the simulator holds each time until the command stamped with it has come)."""
 
     class Params(BaseModel):
         period_s: float = Field(0.1, gt=0)
@@ -140,7 +141,7 @@ class LockstepDriver(Plugin):
 
     def on_start(self) -> None:
         from sojourn.core.lockstep import SampleSchedule
-        self.schedule = SampleSchedule(self, self.params.period_s, self.drive)
+        self.schedule = SampleSchedule(self, self.params.period_s, self.drive, commands=True, resend=self.drive)
 
     def drive(self, stamp: int) -> None:
         self.publish("drive", DriveCommand(header=Header(stamp=stamp), wheel_velocity=np.full(6, self.params.wheel_velocity),

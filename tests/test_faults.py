@@ -172,3 +172,27 @@ def test_recorder_on_a_full_disk_stops_with_a_clear_error_and_keeps_what_it_flus
         if kind == "tmpfs":
             subprocess.run(["umount", str(d)], capture_output=True)
             d.rmdir()
+
+
+def test_a_signal_during_another_signals_handling_cannot_deadlock_the_node():
+    """A node's signal handler takes no lock: Python may run it inside any bytecode of the main
+    thread, also inside an earlier handler's Event.set() (a node that never exited after SIGINT
+    and its launcher's SIGTERM was found hanging there). Held here: the stop event's lock."""
+    import threading
+
+    from fixture_plugins import Ticker
+    from sojourn.core import node
+    from sojourn.core.node import NodeRuntime
+
+    rt = NodeRuntime(Ticker, "t", Ticker.Params(), namespace="sig")
+    saved = signal.getsignal(signal.SIGINT)
+    try:
+        rt._install_signal_handlers(signal.SIGINT)
+        handler = signal.getsignal(signal.SIGINT)
+        with rt._stop._cond:                      # as if interrupted inside Event.set()
+            done = threading.Event()
+            threading.Thread(target=lambda: (handler(signal.SIGINT, None), done.set()), daemon=True).start()
+            assert done.wait(2.0), "the signal handler waited for a lock"
+        assert rt._ready.get(timeout=1.0) is node._SIGNALLED and rt._signalled   # the main loop stops on it
+    finally:
+        signal.signal(signal.SIGINT, saved)
