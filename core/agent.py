@@ -36,6 +36,7 @@ import zenoh
 from pydantic import BaseModel, ConfigDict, Field
 
 from sojourn.core import bus
+from sojourn.core.signals import Flag, stop_on_signals
 from sojourn.core.bus import BusConfig
 
 
@@ -69,7 +70,7 @@ class Agent:
         self.out = out or sys.stdout
         self.plugins: dict[tuple[str, str], _Plugin] = {}
         self._requests: queue.SimpleQueue = queue.SimpleQueue()  # (verb, query): served on the main thread
-        self._stop = threading.Event()
+        self._stop = Flag()
         self._lock = threading.Lock()
         self._launchers: set[str] = set()  # namespaces whose launcher is reachable
         self._gone_since: dict[str, float] = {}
@@ -87,8 +88,7 @@ class Agent:
             return 2
         from sojourn.core.launcher import local_endpoint
         self.endpoint = local_endpoint(endpoints)
-        for s in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(s, lambda *_: self._stop.set())
+        stop_on_signals(self._stop)
         s = self.session
         # Queries are served on the main thread: forking from Zenoh's threads is unsafe.
         self._queryables = [s.declare_queryable(bus.agent_key(self.name, verb), lambda q, v=verb: self._requests.put((v, q)))

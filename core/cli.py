@@ -5,13 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import sys
 import threading
 import time
 from pathlib import Path
 
 from sojourn.core import bus
+from sojourn.core.signals import Flag, stop_on_signals
 
 # Heavy modules are imported inside the commands so that `sojourn --help` stays instant.
 
@@ -86,9 +86,8 @@ def cmd_agent(a: argparse.Namespace) -> int:
 def cmd_bus(a: argparse.Namespace) -> int:
     session, endpoints = bus.open_router(bus.BusConfig(listen=a.listen or [bus.DEFAULT_ENDPOINT]))
     print(f"sojourn bus listening on {', '.join(endpoints)}; Ctrl-C to stop", flush=True)
-    stop = threading.Event()
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, lambda *_: stop.set())
+    stop = Flag()
+    stop_on_signals(stop)
     stop.wait()
     session.close()
     return 0
@@ -220,9 +219,8 @@ def _pub(a: argparse.Namespace) -> int:
         return _fail(f"bad YAML: {e}")
     except ValidationError as e:
         return _fail(f"bad {a.type}:\n{format_validation_error(e)}")
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = Flag()
+    stop_on_signals(stop)
     count = a.count or (0 if a.rate else 1)
     with _session(a) as session:
         pub = session.declare_publisher(a.key)
@@ -243,7 +241,7 @@ def _pub(a: argparse.Namespace) -> int:
 def _echo(a: argparse.Namespace) -> int:
     from sojourn.core import codec
     import numpy as np
-    done, count = threading.Event(), [0]
+    done, count = Flag(), [0]
     lock = threading.Lock()
 
     def on_sample(sample) -> None:
@@ -289,7 +287,7 @@ def _hz(a: argparse.Namespace) -> int:
             stamps.append(time.monotonic())
             del stamps[:-a.window]
 
-    done = threading.Event()
+    done = Flag()
 
     def report() -> None:
         while not done.wait(1.0):
@@ -307,9 +305,8 @@ def _hz(a: argparse.Namespace) -> int:
     return _subscribe_until(a, on_sample, done)
 
 
-def _subscribe_until(a: argparse.Namespace, on_sample, done: threading.Event) -> int:
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, lambda *_: done.set())
+def _subscribe_until(a: argparse.Namespace, on_sample, done: Flag) -> int:
+    stop_on_signals(done)
     with _session(a) as session:
         sub = session.declare_subscriber(a.key, on_sample)
         done.wait(a.timeout if a.timeout else None)

@@ -17,7 +17,6 @@ from __future__ import annotations
 import logging
 import os
 import queue
-import signal
 import struct
 import threading
 import time
@@ -38,6 +37,7 @@ from mcap.writer import CompressionType, Writer
 from sojourn.core import bus, codec, foxglove
 from sojourn.core.clock import CLOCK_KEY
 from sojourn.core.message import Message, message_type
+from sojourn.core.signals import Flag, stop_on_signals
 
 log = logging.getLogger("sojourn.recording")
 
@@ -289,7 +289,7 @@ def record(session_or_endpoint: zenoh.Session | str | None, keyexprs: list[str],
     main thread) SIGINT/SIGTERM; the file is finished in every case. ``now`` gives log times."""
     own = not isinstance(session_or_endpoint, zenoh.Session)
     session = bus.open_peer(session_or_endpoint) if own else session_or_endpoint
-    stop = stop_event or threading.Event()
+    stop = stop_event or Flag()
     # Zenoh's threads only queue the payload; decoding and writing happen on this thread.
     pending: queue.Queue = queue.Queue(maxsize=queue_depth)
     dropped = 0
@@ -301,7 +301,7 @@ def record(session_or_endpoint: zenoh.Session | str | None, keyexprs: list[str],
         except queue.Full:
             dropped += 1
 
-    restore_signals = _stop_on_signals(stop)
+    restore_signals = stop_on_signals(stop)
     subs = []
     try:
         rec = McapRecorder(path, {"keyexprs": " ".join(keyexprs), **(metadata or {})}, flush_period_s)
@@ -333,15 +333,6 @@ def record(session_or_endpoint: zenoh.Session | str | None, keyexprs: list[str],
     return {**rec.stats(), "dropped": dropped}
 
 
-def _stop_on_signals(stop: threading.Event) -> Callable[[], None]:
-    if threading.current_thread() is not threading.main_thread():
-        return lambda: None  # only the main thread may set handlers; the caller has stop_event
-    old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
-
-    def restore() -> None:
-        for s, handler in old.items():
-            signal.signal(s, handler)
-    return restore
 
 
 # -- reading -----------------------------------------------------------------------------------
@@ -571,8 +562,8 @@ def replay(path: str | os.PathLike, session: zenoh.Session, namespace_remap: dic
 
     counts = {"messages": 0, "clock": 0, "skipped": 0, "loops": 0}
     failed: set[int] = set()
-    stop = stop_event or threading.Event()
-    restore_signals = _stop_on_signals(stop)
+    stop = stop_event or Flag()
+    restore_signals = stop_on_signals(stop)
     try:
         while not stop.is_set():
             records, t0, last_clock = _Records(path), None, None

@@ -196,3 +196,26 @@ def test_a_signal_during_another_signals_handling_cannot_deadlock_the_node():
         assert rt._ready.get(timeout=1.0) is node._SIGNALLED and rt._signalled   # the main loop stops on it
     finally:
         signal.signal(signal.SIGINT, saved)
+
+
+def test_a_flag_is_an_event_whose_set_a_signal_handler_may_call():
+    """The tools' and the agent's stop: set from a real signal, from another thread, and waited on."""
+    import threading
+
+    from sojourn.core.signals import Flag, stop_on_signals
+
+    flag = Flag()
+    assert not flag.is_set() and flag.wait(0.05) is False
+    restore = stop_on_signals(flag, (signal.SIGUSR1,))
+    try:
+        woken = []
+        waiters = [threading.Thread(target=lambda: woken.append(flag.wait(5.0))) for _ in range(2)]
+        for t in waiters:
+            t.start()
+        os.kill(os.getpid(), signal.SIGUSR1)
+        for t in waiters:
+            t.join(5.0)
+        assert flag.is_set() and woken == [True, True] and flag.wait(0) is True
+    finally:
+        restore()
+    assert signal.getsignal(signal.SIGUSR1) is signal.SIG_DFL
