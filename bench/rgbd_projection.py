@@ -49,7 +49,9 @@ def main() -> int:
     streams = derive(a.recording)
     truth, config = streams.truth, SlamConfig()
     base = PointCloudToScan.Params()
-    variants = {name: base.scan.model_copy(update=u) for name, u in projections(a.reduce).items()}
+    # Validated, so that a misspelt projection is an error, not a silent percentile.
+    variants = {name: type(base.scan).model_validate({**base.scan.model_dump(), **u})
+                for name, u in projections(a.reduce).items()}
     stamps = [s for s, _ in streams.scans.get("rgbd", [])] or list(truth.stamps[::50])
     stamps = [s for s in stamps if truth.stamps[0] <= s <= truth.stamps[-1]]
     camera = DepthCamera.Params(**({"world": a.world} if a.world else {}))
