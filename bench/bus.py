@@ -163,34 +163,31 @@ def parse_only(payload: bytes) -> tuple[Any, list[np.ndarray]]:
     return from_json(fields), arrays
 
 
+def _echo_callback(path: str, pub, T: type[Message]):
+    """What the echo does with each ping on ``path`` before sending it back."""
+    if path == "typed":
+        return lambda s: pub.put(codec.encode(codec.decode(s.payload.to_bytes(), T)))
+    if path == "parse":
+        def parse(s) -> None:
+            payload = s.payload.to_bytes()
+            parse_only(payload)
+            pub.put(payload)
+        return parse
+    if path == "raw-read":  # a raw Zenoh program that uses what it receives copies it out first
+        return lambda s: pub.put(s.payload.to_bytes())
+    return lambda s: pub.put(s.payload)
+
+
 def role_echo(a: argparse.Namespace) -> int:
     if a.path == "sojourn":
         return _run_node(BenchEcho, "echo", a.ns, a.endpoint)
-    session = bus.open_peer(a.endpoint)
     if a.path in DIAG_PATHS:
         tune_allocator()  # these stand for sojourn processes, which all tune it
-        keep = []
-        for p in PAYLOADS:
-            pub, T = session.declare_publisher(f"{a.ns}/pong_{p}"), TYPES[p]
-            if a.path == "typed":
-                def echo(s, pub=pub, T=T) -> None:
-                    pub.put(codec.encode(codec.decode(s.payload.to_bytes(), T)))
-            else:
-                def echo(s, pub=pub) -> None:
-                    payload = s.payload.to_bytes()
-                    parse_only(payload)
-                    pub.put(payload)
-            keep.append((pub, session.declare_subscriber(f"{a.ns}/ping_{p}", echo)))
-        _emit("READY")
-        STOP.wait()
-        session.close()
-        return 0
-    read = a.path == "raw-read"  # a raw Zenoh program that uses what it receives copies it out first
+    session = bus.open_peer(a.endpoint)
     keep = []
     for p in PAYLOADS:
         pub = session.declare_publisher(f"{a.ns}/pong_{p}")
-        keep.append((pub, session.declare_subscriber(
-            f"{a.ns}/ping_{p}", lambda s, pub=pub: pub.put(s.payload.to_bytes() if read else s.payload))))
+        keep.append((pub, session.declare_subscriber(f"{a.ns}/ping_{p}", _echo_callback(a.path, pub, TYPES[p]))))
     _emit("READY")
     STOP.wait()
     session.close()

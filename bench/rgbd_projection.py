@@ -25,9 +25,10 @@ from sojourn.plugins.evaluator.experiments import ODOM_NAMES, derive, slam_on
 from sojourn.plugins.evaluator.metrics import evaluate
 from sojourn.plugins.mars_world.world import build_meshes, load_world, raycasting_scene
 from sojourn.plugins.pointcloud_to_scan import PointCloudToScan, obstacle_points
-from sojourn.plugins.pointcloud_to_scan.projection import project
+from sojourn.plugins.pointcloud_to_scan.projection import project, to_scan
 from sojourn.plugins.slam.scan import Scan
 from sojourn.plugins.slam.slam import SlamConfig
+from sojourn.schemas import Header
 
 
 def projections(spec: str) -> dict[str, dict]:
@@ -56,7 +57,7 @@ def main() -> int:
     stamps = [s for s in stamps if truth.stamps[0] <= s <= truth.stamps[-1]]
     camera = DepthCamera.Params(**({"world": a.world} if a.world else {}))
     scene = raycasting_scene(build_meshes(load_world(camera.world)))
-    bearings = np.radians(base.scan.angle_min_deg) + np.arange(base.scan.beams) * np.radians(base.scan.angle_increment_deg)
+    bearings = to_scan(np.zeros(base.scan.beams, np.float32), base.scan, Header()).bearings()  # the beams' own
     odoms = list(streams.odometry)
     print(f"{len(stamps)} frames along {a.recording}; rows: mean ‖P_err‖ (m) of RGB-D + "
           + " / RGB-D + ".join(ODOM_NAMES[o] for o in odoms))

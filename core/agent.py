@@ -36,8 +36,8 @@ import zenoh
 from pydantic import BaseModel, ConfigDict, Field
 
 from sojourn.core import bus
-from sojourn.core.signals import Flag, stop_on_signals
 from sojourn.core.bus import BusConfig
+from sojourn.core.signals import Flag, stop_on_signals
 
 
 class AgentConfig(BaseModel):

@@ -61,6 +61,10 @@ def ack_key(namespace: str, node: str) -> str:
 def schedule_key(namespace: str, node: str, period_ns: int, phase_ns: int, role: str = "sample") -> str:
     if role not in ROLES:
         raise ValueError(f"a lockstep role is one of {ROLES}, not {role!r}")
+    return _token_key(namespace, node, period_ns, phase_ns, role)
+
+
+def _token_key(namespace: str, node: str, period_ns: int, phase_ns: int, role: str) -> str:
     return f"{namespace}/{PREFIX}/{node}/{period_ns}/{phase_ns}/{role}"
 
 
@@ -140,7 +144,7 @@ class SampleSchedule:
             liveliness = self.plugin.session.liveliness()
             # Declared before the schedule token goes, on the stepper's same subscription: in order.
             self._left = liveliness.declare_token(
-                f"{self.plugin.namespace}/{PREFIX}/{self.plugin.name}/{self.period_ns}/{self.phase_ns}/{_LEFT}")
+                _token_key(self.plugin.namespace, self.plugin.name, self.period_ns, self.phase_ns, _LEFT))
             self._token.undeclare()
             self._token = None
 

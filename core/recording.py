@@ -333,8 +333,6 @@ def record(session_or_endpoint: zenoh.Session | str | None, keyexprs: list[str],
     return {**rec.stats(), "dropped": dropped}
 
 
-
-
 # -- reading -----------------------------------------------------------------------------------
 
 class _Records:

@@ -30,9 +30,10 @@ def fit(recording: str, namespace: str, every: int = 10) -> dict[str, np.ndarray
     LiDAR map (``"lidar_map"``) and against the previous RGB-D scan (``"previous_rgbd"``)."""
     from sojourn.plugins.evaluator.experiments import derive
     from sojourn.plugins.slam.grid import ProbabilityGrid
-    from sojourn.plugins.slam.matching import LocalMatchConfig, MatchField, correlative_search, transform
+    from sojourn.plugins.slam.matching import LocalMatchConfig, correlative_search
     from sojourn.plugins.slam.pose_graph import between
     from sojourn.plugins.slam.scan import voxel_filter
+    from sojourn.plugins.slam.submaps import Submap
 
     streams = derive(recording, namespace=namespace)
     if not streams.scans.get("lidar") or not streams.scans.get("rgbd"):
@@ -44,29 +45,25 @@ def fit(recording: str, namespace: str, every: int = 10) -> dict[str, np.ndarray
         x, y = (np.interp(stamp, truth.stamps, truth.positions[:, i]) for i in (0, 1))
         return np.array([x, y, np.interp(stamp, truth.stamps, yaw)])
 
-    def insert(grid, stamp, scan) -> None:
-        p = pose(stamp)
-        grid.insert(transform(p, scan.origin[None])[0], transform(p, scan.hits), transform(p, scan.misses))
+    def submap(scans) -> Submap:   # the scans laid at their true poses
+        built = Submap(0, 0, np.zeros(3), ProbabilityGrid())
+        for stamp, scan in scans:
+            built.insert(0, pose(stamp), scan.hits, scan.misses, scan.origin)
+        return built
 
-    def offset(field, stamp, scan) -> np.ndarray:
+    def offset(built: Submap, stamp, scan) -> np.ndarray:
         prior = pose(stamp)
-        best, _ = correlative_search(field, voxel_filter(scan.hits, 0.05), prior, search)
+        best, _ = correlative_search(built.field(1.0), voxel_filter(scan.hits, 0.05), prior, search)
         return between(prior, best)
 
     # A wide window; a faint pull to the true pose only breaks ties (a scan sliding along a wall).
     search = LocalMatchConfig(linear_window=0.4, angular_window=np.radians(3), prior_distance_weight=0.01)
     inside = [(t, s) for t, s in streams.scans["rgbd"] if truth.stamps[0] <= t <= truth.stamps[-1]]
-    lidar_map = ProbabilityGrid()
-    for stamp, scan in streams.scans["lidar"]:
-        if truth.stamps[0] <= stamp <= truth.stamps[-1]:
-            insert(lidar_map, stamp, scan)
-    field = MatchField(lidar_map, 1.0)
+    lidar_map = submap((t, s) for t, s in streams.scans["lidar"] if truth.stamps[0] <= t <= truth.stamps[-1])
     out = {"lidar_map": [], "previous_rgbd": []}
     for k in range(1, len(inside), every):
-        out["lidar_map"].append(offset(field, *inside[k]))
-        previous = ProbabilityGrid()
-        insert(previous, *inside[k - 1])
-        out["previous_rgbd"].append(offset(MatchField(previous, 1.0), *inside[k]))
+        out["lidar_map"].append(offset(lidar_map, *inside[k]))
+        out["previous_rgbd"].append(offset(submap([inside[k - 1]]), *inside[k]))
     return {k: np.array(v) for k, v in out.items()}
 
 

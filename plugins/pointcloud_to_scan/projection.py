@@ -66,11 +66,10 @@ def project(points: np.ndarray, cfg: ScanConfig) -> np.ndarray:
     if cfg.reduce == "nearest":
         np.minimum.at(ranges, beam[ok], r[ok].astype(np.float32))
         return ranges
-    beam, r = beam[ok], r[ok]
-    order = np.lexsort((r, beam))                        # by beam, then by range within a beam
-    beam, r = beam[order], r[order]
-    if len(beam) == 0:
+    if not ok.any():
         return ranges
+    order = np.lexsort((r[ok], beam[ok]))                # by beam, then by range within a beam
+    beam, r = beam[ok][order], r[ok][order]
     first = np.flatnonzero(np.r_[True, beam[1:] != beam[:-1]])
     count = np.diff(np.r_[first, len(beam)])
     ranges[beam[first]] = r[first + np.floor(cfg.percentile / 100 * (count - 1)).astype(np.int64)]
