@@ -9,6 +9,12 @@ DEBS   := libusb-1.0-0 libgl1
 
 .PHONY: demo test bench schemas clean
 
+# The demo's goals on nav_moderate: bench/nav.py's TrueWorld.legs(3, default_rng([7, 0]), lo=9, hi=13,
+# min_detour_m=0.8) — 9–13 m apart, each where the straight line passes a rock too tall to climb and the
+# shortest clear path is 0.8 m longer, clear of every rock at the goal (picked on the world's meshes).
+NAV_WORLD := plugins/mars_world/worlds/nav_moderate.yaml
+NAV_GOALS := waypoints=[{x: -11.0, y: -4.98, yaw: -2.717}, {x: -5.64, y: 6.07, yaw: 1.119}, {x: 5.28, y: 12.03, yaw: 0.5}]
+
 $(STAMP): pyproject.toml scripts/ensure-debs
 	@scripts/ensure-debs $(DEBS)
 	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' || \
@@ -32,11 +38,17 @@ demo: $(STAMP)
 	$(BIN)/sojourn eval runs/demo/mission.mcap --estimate rover/slam/pose --estimate rover/stereo/odom \
 		--estimate rover/odom --anchor estimate --map runs/demo/slam/map.yaml -o runs/demo/report
 	$(BIN)/sojourn experiment table runs/demo/mission.mcap -o runs/demo/experiments
+	@echo "demo: autonomous navigation on nav_moderate (k = 0.10): three goals, each where the straight line runs"
+	@echo "demo: into rocks, driven on the SLAM's pose (LiDAR + wheel odometry), in lockstep"
+	$(BIN)/sojourn launch launch/navigate_lidar.yaml --for 900 --arg world=$(NAV_WORLD) --arg '$(NAV_GOALS)' \
+		--arg exit_after_waypoints=true --arg out=runs/demo/nav/navigate.mcap --arg maps=runs/demo/nav/slam
+	$(BIN)/sojourn nav report runs/demo/nav/navigate.mcap -o runs/demo/nav --world $(NAV_WORLD)
 	@echo "results in runs/demo/:"
 	@echo "  mission.mcap        the recording (open it in Foxglove, or sojourn replay it)"
 	@echo "  slam/               the live SLAM's map (map.pgm + map.yaml, map_server format; map.png) and trajectory.tum"
 	@echo "  report/report.md    position error of the live SLAM pose, the visual odometry and the odometer"
 	@echo "  experiments/table.md  every sensor combination on this recording (the thesis's Table 7.10)"
+	@echo "  nav/                the autonomous drive: navigate.mcap, report.md (a line per goal), navigation.png"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

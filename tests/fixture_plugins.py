@@ -11,7 +11,10 @@ from pydantic import BaseModel, Field
 
 from sojourn.core.plugin import Input, Output, Plugin
 from sojourn.plugins.sojourner import DriveCommand
-from sojourn.schemas import Header, LaserScan, PoseStamped
+from sojourn.schemas import (
+    Header, LaserScan, OccupancyGrid, Odometry, Pose, PoseStamped, Quaternion, TwistStamped, Vector3,
+)
+from sojourn.schemas.nav import PoseWithCovariance
 
 
 class Relay(Plugin):
@@ -146,3 +149,97 @@ class LockstepDriver(Plugin):
     def drive(self, stamp: int) -> None:
         self.publish("drive", DriveCommand(header=Header(stamp=stamp), wheel_velocity=np.full(6, self.params.wheel_velocity),
                                            steering_angle=np.zeros(4)))
+
+
+class FlatRover(Plugin):
+    """A planar rover for the navigator's tests, on the wall clock: it integrates cmd_vel (v, ω) as
+    a unicycle and publishes odom → base_link (Odometry on `odom` and TF) under a fixed map → odom,
+    the cost map the hazard map's own HazardGrid makes of round rocks (`rocks`: x, y, radius), and a
+    LiDAR scan of them from base_link. `ghosts` are rocks only the scan sees (for the safety stop)."""
+
+    class Params(BaseModel):
+        rate_hz: float = 20.0
+        rocks: list[tuple[float, float, float]] = Field(default_factory=list)
+        ghosts: list[tuple[float, float, float]] = Field(default_factory=list)
+        map_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        publish_costmap: bool = True
+        publish_odom: bool = True
+        size_m: float = 24.0
+
+    inputs = {"cmd_vel": Input(TwistStamped, queue=1)}
+    outputs = {"odom": Output(Odometry), "costmap": Output(OccupancyGrid), "scan": Output(LaserScan)}
+
+    def on_start(self) -> None:
+        import math
+        from sojourn.core.tf import to_msg
+        from sojourn.core.transforms import RigidTransform
+        from sojourn.plugins.hazard_map.grid import CostConfig, HazardGrid
+        from sojourn.plugins.navigation.costmap import GridGeometry
+        self.math, self.to_msg, self.RT = math, to_msg, RigidTransform
+        self.x = self.y = self.yaw = 0.0
+        self.v = self.w = 0.0
+        g = GridGeometry.centred(0, 0, self.params.size_m, 0.1)
+        grid = HazardGrid(g, CostConfig())
+        for name in ("height", "step", "slope", "roughness"):
+            grid.layers[name][:] = 0.0
+        grid.layers["range_m"][:] = 1.0
+        rows, cols = np.mgrid[0:g.height, 0:g.width]
+        cx, cy = g.to_point(rows, cols)
+        for x, y, r in self.params.rocks:            # as the depth camera would see them: 0.3 m tall
+            inside = np.hypot(cx - x, cy - y) <= r
+            grid.layers["height"][inside] = 0.3
+            grid.lidar[inside] = 6
+        self.grid, self.costs = grid, grid.costs()
+        ox, oy, oyaw = self.params.map_offset
+        self.send_transforms([to_msg("map", "odom", 0, RigidTransform.from_pose2d(ox, oy, oyaw))], static=True)
+        self.bearings = np.linspace(-math.pi / 2, math.pi / 2, 361)
+        self.last = time.monotonic()
+        self.every(1.0 / self.params.rate_hz, self.step)
+        self.every(0.1, self.scan)
+        self.every(0.5, self.publish_costmap)
+
+    def on_cmd_vel(self, msg: TwistStamped) -> None:
+        self.v, self.w = msg.twist.linear.x, msg.twist.angular.z
+
+    def step(self) -> None:
+        math = self.math
+        now = time.monotonic()
+        dt, self.last = now - self.last, now
+        self.x += self.v * math.cos(self.yaw) * dt
+        self.y += self.v * math.sin(self.yaw) * dt
+        self.yaw += self.w * dt
+        if not self.params.publish_odom:
+            return
+        stamp = self.now()
+        pose = Pose(position=Vector3(x=self.x, y=self.y), orientation=Quaternion.from_yaw(self.yaw))
+        self.send_transforms([self.to_msg("odom", "base_link", stamp, self.RT.from_pose2d(self.x, self.y, self.yaw))])
+        self.publish("odom", Odometry(header=Header(stamp=stamp, frame_id="odom"), child_frame_id="base_link",
+                                      pose=PoseWithCovariance(pose=pose)))
+
+    def _world_pose(self):
+        ox, oy, oyaw = self.params.map_offset
+        return self.RT.from_pose2d(ox, oy, oyaw) @ self.RT.from_pose2d(self.x, self.y, self.yaw)
+
+    def scan(self) -> None:
+        pose = self._world_pose()
+        x, y, yaw = pose.translation[0], pose.translation[1], pose.yaw
+        ranges = np.full(len(self.bearings), np.inf)
+        d = np.column_stack([np.cos(self.bearings + yaw), np.sin(self.bearings + yaw)])
+        for cx, cy, r in [*self.params.rocks, *self.params.ghosts]:
+            # Ray-circle intersection: |p + t·d - c| = r.
+            f = np.array([x - cx, y - cy])
+            b = d @ f
+            disc = b * b - (f @ f - r * r)
+            t = -b - np.sqrt(np.maximum(disc, 0))
+            hit = (disc >= 0) & (t > 0)
+            ranges = np.where(hit, np.minimum(ranges, t), ranges)
+        ranges[ranges > 10.0] = np.inf
+        self.publish("scan", LaserScan(header=Header(stamp=self.now(), frame_id="base_link"),
+                                       angle_min=float(self.bearings[0]), angle_max=float(self.bearings[-1]),
+                                       angle_increment=float(self.bearings[1] - self.bearings[0]), range_min=0.05,
+                                       range_max=10.0, ranges=ranges.astype(np.float32)))
+
+    def publish_costmap(self) -> None:
+        if self.params.publish_costmap:
+            from sojourn.plugins.navigation.costmap import to_occupancy
+            self.publish("costmap", to_occupancy(self.costs, self.grid.geometry, Header(stamp=self.now(), frame_id="map")))

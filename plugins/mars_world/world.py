@@ -11,6 +11,12 @@ what the rover hits is what its sensors see.
 Every vertex is in the world frame (x east, y north, z up, REP-103/105), so no mesh carries a
 pose of its own. The same file and seed always give the same meshes, bit for bit.
 
+The navigation worlds (``worlds/nav_*.yaml``) add two things the default world does without:
+rocks whose sizes follow a measured size-frequency law (``rock_field.size_frequency``, see
+:class:`SizeFrequency`) and relief features in the ground (``ground.features``: :class:`Crater`,
+:class:`Mesa`). A world that sets neither builds and dumps exactly as before they existed. Their
+ground truth for scoring (blocked cells, clearance to rocks) is :mod:`sojourn.plugins.mars_world.truth`.
+
 Loading into DART (dartpy 6.20). dartpy has no Python binding to build a MeshShape from arrays
 or to load a mesh file on its own (``MeshShape`` wants an assimp ``aiScene``, which Python cannot
 make), but its URDF loader reads OBJ files as mesh geometry. ``export_urdf`` writes one link,
@@ -46,7 +52,7 @@ from pathlib import Path
 from typing import Annotated, Literal, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_serializer, model_validator
 
 from sojourn.core.config import ConfigError, load_model
 
@@ -65,13 +71,87 @@ class _Model(BaseModel):
 
 # -- configuration -----------------------------------------------------------------------------
 
+class Crater(_Model):
+    """A simple (bowl-shaped) impact crater added to the ground, radially symmetric about ``center``.
+    With s = r − radius_m the distance beyond the rim crest:
+
+        inside (r < R):  −depth + (depth + rim_height) · (r/R)³       a bowl, steepest just inside the crest
+        outside:         rim_height · ((1 + s/w)⁻³ − 5⁻³) / (1 − 5⁻³) up to s = 4w, then 0
+
+    Outside, the ejecta thins as the cube of the distance, as McGetchin, Settle & Head (1973,
+    "Radial thickness variation in impact crater ejecta", Earth Planet. Sci. Lett. 20, 226–236)
+    found round lunar, terrestrial and experimental craters (there in r/R; here in 1 + s/w, so that
+    ``rim_width_m`` sets how wide the raised rim is); the offset brings it to exactly 0 at 4 w.
+    The inner wall is steepest at the crest: atan(3 (depth + rim_height) / R)."""
+
+    kind: Literal["crater"]
+    center: Vec2 = Field(description="x, y of the crater's centre, m")
+    radius_m: float = Field(gt=0, description="radius of the rim crest")
+    depth_m: float = Field(gt=0, description="the floor's depth below the surrounding ground")
+    rim_height_m: float = Field(ge=0, description="the crest's height above the surrounding ground")
+    rim_width_m: float = Field(gt=0, description="the rim's outer flank falls to 1/8 of the rim height this far "
+                                                 "beyond the crest, and to 0 at 4 ×")
+
+    def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        r = np.hypot(x - self.center[0], y - self.center[1])
+        inside = -self.depth_m + (self.depth_m + self.rim_height_m) * (r / self.radius_m) ** 3
+        s = np.clip((r - self.radius_m) / self.rim_width_m, 0, 4)
+        outside = self.rim_height_m * ((1 + s) ** -3 - 5.0**-3) / (1 - 5.0**-3)
+        return np.where(r < self.radius_m, inside, outside)
+
+    def extent(self) -> tuple[float, float, float, float]:
+        """x min, x max, y min, y max of where it changes the ground."""
+        reach = self.radius_m + 4 * self.rim_width_m
+        return (self.center[0] - reach, self.center[0] + reach, self.center[1] - reach, self.center[1] + reach)
+
+
+class Mesa(_Model):
+    """A flat-topped hill with flanks at one angle all round: the height falls by tan(flank) per metre
+    of horizontal distance from the top's rectangle. A top of (L, 0) makes a ridge, (0, 0) a cone."""
+
+    kind: Literal["mesa"]
+    center: Vec2 = Field(description="x, y of the top's centre, m")
+    top: Vec2 = Field((0.0, 0.0), description="length and width of the flat top, m")
+    yaw_deg: float = Field(0.0, description="direction of the top's length, anticlockwise from +x")
+    height_m: float = Field(gt=0, description="of the top above the surrounding ground")
+    flank_deg: float = Field(gt=0, lt=80, description="slope of the flanks")
+
+    def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        c, s = math.cos(math.radians(self.yaw_deg)), math.sin(math.radians(self.yaw_deg))
+        dx, dy = x - self.center[0], y - self.center[1]
+        u = np.maximum(np.abs(c * dx + s * dy) - self.top[0] / 2, 0)
+        v = np.maximum(np.abs(-s * dx + c * dy) - self.top[1] / 2, 0)
+        return np.maximum(self.height_m - np.hypot(u, v) * math.tan(math.radians(self.flank_deg)), 0)
+
+    def extent(self) -> tuple[float, float, float, float]:
+        c, s = abs(math.cos(math.radians(self.yaw_deg))), abs(math.sin(math.radians(self.yaw_deg)))
+        run = self.height_m / math.tan(math.radians(self.flank_deg))
+        hx, hy = c * self.top[0] / 2 + s * self.top[1] / 2 + run, s * self.top[0] / 2 + c * self.top[1] / 2 + run
+        return (self.center[0] - hx, self.center[0] + hx, self.center[1] - hy, self.center[1] + hy)
+
+
+Feature = Annotated[Union[Crater, Mesa], Field(discriminator="kind")]
+
+
 class Ground(_Model):
     size: Vec2 = Field((200.0, 200.0), description="x, y extent in metres, centred on the origin")
-    relief_m: float = Field(0.15, ge=0, le=2.0, description="relief amplitude: the ground stays within ±relief_m")
+    relief_m: float = Field(0.15, ge=0, le=2.0, description="relief amplitude: the noise stays within ±relief_m "
+                                                             "(the features add to it)")
     relief_wavelength_m: float = Field(12.0, gt=0, description="size of the largest bumps")
-    fine_cell_m: float = Field(0.25, gt=0, description="grid step over the rock field and its margin")
+    fine_cell_m: float = Field(0.25, gt=0, description="grid step over the rock field, the features and a margin")
     coarse_cell_m: float = Field(10.0, gt=0, description="grid step elsewhere, to keep the mesh small")
     fine_margin_m: float = Field(5.0, ge=0, description="the fine grid reaches this far beyond the rock field")
+    features: list[Feature] = Field(default_factory=list, description="relief added to the noise: craters "
+                                    "{kind: crater, center, radius_m, depth_m, rim_height_m, rim_width_m} and "
+                                    "mesas {kind: mesa, center, top, yaw_deg, height_m, flank_deg}")
+
+    @model_serializer(mode="wrap")
+    def _omit_no_features(self, handler):
+        # A world without features dumps as before they existed: its JSON keys the simulator's cache.
+        out = handler(self)
+        if not self.features:
+            out.pop("features", None)
+        return out
 
 
 class RockClass(_Model):
@@ -106,6 +186,76 @@ class PlacedRock(_Model):
     subdivisions: int = Field(3, ge=0, le=5)
 
 
+class SizeFrequency(_Model):
+    """Rock diameters from the size-frequency model of Golombek & Rapp (1997, "Size-frequency
+    distributions of rocks on Mars and Earth analog sites: implications for future landed
+    missions", J. Geophys. Res. 102(E2), 4117–4129), fitted to the rock counts of the Viking
+    landing sites and Earth analogues. The fraction of the ground covered by rocks of diameter ≥ D
+    (m) is
+
+        F_k(D) = k · exp(−q(k) · D),    q(k) = 1.79 + 0.152 / k
+
+    where k is the fraction covered by rocks of any size (measured: about 0.19 at the Pathfinder
+    landing site, 0.05 at Spirit's, 0.02 at Phoenix's). A rock of diameter D covers πD²/4, so there are
+
+        n(D) = −dF/dD · 4 / (πD²) = (4qk/π) · e^(−qD) / D²       rocks per m² per m of diameter,
+
+    and over an area A the expected count between d_min and d_max is A · (4qk/π) · [G(d_max) − G(d_min)]
+    with G(D) = −e^(−qD)/D + q·E₁(qD) (E₁ the exponential integral), which is also the
+    distribution's cumulative, drawn from by inverse transform sampling. D is the diameter seen from
+    above: a rock's footprint is an ellipse of axes a, b with ab = D²/4, so that it covers πD²/4."""
+
+    model: Literal["golombek"] = Field("golombek", description="the size-frequency law (one so far)")
+    k: float = Field(gt=0, le=0.5, description="fraction of the ground covered by rocks of any size")
+    d_min_m: float = Field(0.35, gt=0, description="smallest diameter made: smaller rocks are not placed")
+    d_max_m: float = Field(5.0, gt=0, description="largest diameter")
+    name: str = Field("rock", description="prefix of the meshes' names; rock_0 is the largest")
+    lod_m: tuple[float, float] = Field((0.6, 1.5), description="rocks narrower than the first get 1 icosphere "
+                                       "subdivision (80 triangles), than the second 2 (320), the rest 3 (1280)")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "SizeFrequency":
+        if self.d_max_m <= self.d_min_m:
+            raise ValueError("d_max_m must exceed d_min_m")
+        if self.lod_m[0] > self.lod_m[1]:
+            raise ValueError("lod_m must be in increasing order")
+        return self
+
+    @property
+    def q(self) -> float:
+        return 1.79 + 0.152 / self.k
+
+    def covered_fraction(self, d):
+        """F_k(D): the fraction of the ground covered by rocks of diameter ≥ d."""
+        return self.k * np.exp(-self.q * np.asarray(d, dtype=np.float64))
+
+    def number_density(self, d):
+        """n(D): rocks per m² per m of diameter."""
+        d = np.asarray(d, dtype=np.float64)
+        return 4 * self.q * self.k / math.pi * np.exp(-self.q * d) / d**2
+
+    def _integral(self, d):
+        from scipy.special import exp1  # here: most worlds never need scipy, and every sensor imports this module
+
+        d = np.asarray(d, dtype=np.float64)
+        return 4 * self.q * self.k / math.pi * (-np.exp(-self.q * d) / d + self.q * exp1(self.q * d))
+
+    def expected_count(self, area_m2: float) -> float:
+        """Rocks expected on ``area_m2`` with diameters in [d_min_m, d_max_m]."""
+        return float(area_m2 * (self._integral(self.d_max_m) - self._integral(self.d_min_m)))
+
+    def draw(self, rng: np.random.Generator, area_m2: float) -> np.ndarray:
+        """Diameters for ``area_m2``, largest first: a Poisson count about the expected one, each by
+        inverse transform on a table of the cumulative (geometric steps: the density falls as 1/D²)."""
+        table = np.geomspace(self.d_min_m, self.d_max_m, 4097)
+        cumulative = self._integral(table) - self._integral(self.d_min_m)
+        u = rng.uniform(0, cumulative[-1], rng.poisson(self.expected_count(area_m2)))
+        return np.sort(np.interp(u, cumulative, table))[::-1]
+
+    def subdivisions(self, d: float) -> int:
+        return 1 if d < self.lod_m[0] else 2 if d < self.lod_m[1] else 3
+
+
 class RockField(_Model):
     center: Vec2 = Field((0.0, 0.0), description="centre of the field in the world, m")
     size: Vec2 = Field((30.0, 25.0), description="x, y extent, m")
@@ -113,6 +263,9 @@ class RockField(_Model):
         RockClass(name="large", count=4, size_m=5.0), RockClass(name="medium", count=20, size_m=2.0),
         RockClass(name="small", count=60, size_m=0.5, subdivisions=2)],
         description="scattered inside the ring, placed in this order (largest first packs best)")
+    size_frequency: SizeFrequency | None = Field(None, description="rocks added after ``rocks``, over the whole "
+                                                 "field (not only inside the ring), their diameters drawn from a "
+                                                 "size-frequency law; write rocks: [] for a field of these alone")
     placed: list[PlacedRock] = Field(default_factory=list, description="hand-placed rocks, placed first")
     ring: Ring = Field(default_factory=Ring)
     overhangs: Overhangs = Field(default_factory=Overhangs)
@@ -120,6 +273,20 @@ class RockField(_Model):
     flatten: Vec2 = Field((0.4, 0.7), description="height / width, drawn from this range")
     roughness: float = Field(0.2, ge=0, lt=0.5, description="radial noise on the rock surface, fraction of radius")
     bury: float = Field(0.2, ge=0, lt=0.9, description="fraction of a rock's height below the ground")
+
+    @model_validator(mode="after")
+    def _distinct_names(self) -> "RockField":
+        if self.size_frequency and self.size_frequency.name in {rc.name for rc in self.rocks}:
+            raise ValueError(f"size_frequency.name {self.size_frequency.name!r} is also a rock class's name")
+        return self
+
+    @model_serializer(mode="wrap")
+    def _omit_no_size_frequency(self, handler):
+        # As Ground's features: a field without it dumps as before it existed.
+        out = handler(self)
+        if self.size_frequency is None:
+            out.pop("size_frequency", None)
+        return out
 
 
 class Circle(_Model):
@@ -250,21 +417,27 @@ def _interpolate(xs, ys, h, x, y):
 
 @lru_cache(maxsize=8)
 def _ground_grid(ground_json: str, field_json: str, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Grid lines and heights. The grid is a tensor product, fine over the rock field and coarse
-    outside, so that it has no T-junctions (cracks a wheel or a ray could fall through)."""
+    """Grid lines and heights. The grid is a tensor product, fine over the rock field (and the
+    features) and coarse outside, so that it has no T-junctions (cracks a wheel or a ray could fall
+    through)."""
     g, field = Ground.model_validate_json(ground_json), RockField.model_validate_json(field_json)
+    extents = [f.extent() for f in g.features]
 
     def lines(axis: int) -> np.ndarray:
         half = g.size[axis] / 2
-        lo = max(-half, field.center[axis] - field.size[axis] / 2 - g.fine_margin_m)
-        hi = min(half, field.center[axis] + field.size[axis] / 2 + g.fine_margin_m)
+        lo = min([field.center[axis] - field.size[axis] / 2 - g.fine_margin_m] + [e[2 * axis] for e in extents])
+        hi = max([field.center[axis] + field.size[axis] / 2 + g.fine_margin_m] + [e[2 * axis + 1] for e in extents])
+        lo, hi = max(-half, lo), min(half, hi)
         segments = [(-half, lo, g.coarse_cell_m), (lo, hi, g.fine_cell_m), (hi, half, g.coarse_cell_m)]
         out = [np.linspace(a, b, max(1, math.ceil((b - a) / step - 1e-9)) + 1) for a, b, step in segments if b > a]
         return np.unique(np.concatenate(out))
 
     xs, ys = lines(0), lines(1)
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    return xs, ys, _relief(g, np.random.default_rng([seed, 1]), gx, gy)
+    h = _relief(g, np.random.default_rng([seed, 1]), gx, gy)
+    for feature in g.features:
+        h += feature.height(gx, gy)
+    return xs, ys, h
 
 
 def _relief(g: Ground, rng: np.random.Generator, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -303,6 +476,17 @@ def _icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
              ((a, mid(a, b), mid(a, c)), (b, mid(b, c), mid(a, b)), (c, mid(a, c), mid(b, c)),
               (mid(a, b), mid(b, c), mid(a, c)))]
     return np.array(verts), np.array(f, dtype=np.int32)
+
+
+@lru_cache(maxsize=8)
+def _outline_scale(subdivisions: int) -> float:
+    """How much wider an icosphere must be for its outline seen from above to cover as much as the
+    sphere's circle: its facets lie inside the sphere (80 triangles cover 8 % less)."""
+    vertices, triangles = _icosphere(subdivisions)
+    u, v = (vertices[triangles[:, k], :2] - vertices[triangles[:, 0], :2] for k in (1, 2))
+    # A closed surface covers its outline twice, from above and from below.
+    covered = np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]).sum() / 4
+    return math.sqrt(math.pi / covered)
 
 
 def _rock_shape(rng: np.random.Generator, radii, roughness: float, subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
@@ -351,7 +535,42 @@ class _RockPlacer:
         for rc in f.rocks:
             for k in range(rc.count):
                 self._rock(f"{rc.name}_{k}", rc.size_m, rc.size_jitter, rc.subdivisions, self._inside)
+        if f.size_frequency is not None:
+            self._size_frequency(f.size_frequency)
         return self.meshes
+
+    def _size_frequency(self, sf: SizeFrequency, batch: int = 32, batches: int = 8) -> None:
+        """The law's rocks, largest first, each at the first of up to batch × batches uniform
+        points over the whole field where it is free (else left out). Hundreds of rocks: the test
+        against the placed ones is vectorised, not ``_free``'s loop."""
+        f = self.f
+        rng = np.random.default_rng([self.cfg.seed, 3])  # its own stream: the other rocks' draws stay as they were
+        lo, hi = np.subtract(f.center, np.divide(f.size, 2)), np.add(f.center, np.divide(f.size, 2))
+        diameters = sf.draw(rng, f.size[0] * f.size[1])
+        n = len(self.placed)
+        centres, radii = np.empty((n + len(diameters), 2)), np.empty(n + len(diameters))
+        for i, (c, r, _) in enumerate(self.placed):
+            centres[i], radii[i] = c, r
+        for k, d in enumerate(diameters.tolist()):
+            aspect = rng.uniform(0.6, 1.0)  # b/a of the footprint's ellipse, ab = d²/4 (see SizeFrequency)
+            subdivisions = sf.subdivisions(d)
+            a = d / 2 * _outline_scale(subdivisions)
+            semi = (a / math.sqrt(aspect), a * math.sqrt(aspect), d * rng.uniform(*f.flatten) / 2)
+            v, tris = _rock_shape(rng, semi, f.roughness, subdivisions)
+            v = _yaw(v, rng.uniform(0, 2 * math.pi))
+            radius = float(np.hypot(v[:, 0], v[:, 1]).max())
+            for _ in range(batches):
+                xy = rng.uniform(lo, hi, (batch, 2))
+                free = clear_distance(self.cfg, xy) >= radius
+                if n:
+                    gaps = np.hypot(*(xy[:, None, :] - centres[None, :n]).transpose(2, 0, 1)) - radii[:n]
+                    free &= gaps.min(axis=1) >= radius + f.min_gap_m
+                if free.any():
+                    at = xy[int(np.argmax(free))]
+                    self._settle(f"{sf.name}_{k}", v, tris, at, radius)
+                    centres[n], radii[n] = at, radius
+                    n += 1
+                    break
 
     def _ring_slots(self) -> list[tuple[np.ndarray, float]]:
         """Points spread evenly (by arc length, jittered) on the squircle |x/a|⁴ + |y/b|⁴ = 1
@@ -490,18 +709,50 @@ def export_obj(meshes: list[Mesh], folder: str | Path) -> list[Path]:
     return paths
 
 
-def export_urdf(meshes: list[Mesh], folder: str | Path, name: str = "world") -> Path:
+def export_urdf(meshes: list[Mesh], folder: str | Path, name: str = "world",
+                collision_tile_m: float | None = None) -> Path:
     """The OBJs and ``<folder>/<name>.urdf``: one link ``terrain`` holding every mesh as both
-    collision and visual geometry, for DART's URDF loader (see the module's docstring)."""
+    collision and visual geometry, for DART's URDF loader (see the module's docstring).
+
+    ``collision_tile_m``: the rocks collide as one mesh per square tile of this side instead
+    (``rocks_<i>_<j>.obj``, the rocks whose outline's centre is in tile (i, j)), the visuals
+    staying one per mesh. DART's ODE pays about 1.3 µs a step for every collision mesh, however
+    small (Bullet about 0.3 µs): on nav_dense.yaml's 1145 rocks a step costs 7.8 × the default
+    world's with one mesh per rock, and the same as the default world's with 10 m tiles. A
+    contact then names the tile, not the rock."""
     folder = Path(folder)
     paths = export_obj(meshes, folder)
-    geometry = "".join(
-        f'    <{tag}><geometry><mesh filename="./{p.name}"/></geometry></{tag}>\n'
-        for p in paths for tag in ("collision", "visual"))
+    if collision_tile_m is None:
+        geometry = "".join(
+            f'    <{tag}><geometry><mesh filename="./{p.name}"/></geometry></{tag}>\n'
+            for p in paths for tag in ("collision", "visual"))
+    else:
+        collide = [p for m, p in zip(meshes, paths) if m.name == "ground"] + export_obj(
+            _rock_tiles([m for m in meshes if m.name != "ground"], collision_tile_m), folder)
+        geometry = "".join(f'    <collision><geometry><mesh filename="./{p.name}"/></geometry></collision>\n'
+                           for p in collide)
+        geometry += "".join(f'    <visual><geometry><mesh filename="./{p.name}"/></geometry></visual>\n'
+                            for p in paths)
     urdf = folder / f"{name}.urdf"
     urdf.write_text(f'<?xml version="1.0"?>\n<robot name="{name}">\n  <link name="terrain">\n{geometry}'
                     "  </link>\n</robot>\n")
     return urdf
+
+
+def _rock_tiles(rocks: list[Mesh], tile_m: float) -> list[Mesh]:
+    """The rocks merged into one mesh per tile (ordered by tile), for collision only."""
+    if tile_m <= 0:
+        raise ValueError("collision_tile_m must be positive")
+    tiles: dict[tuple[int, int], list[Mesh]] = {}
+    for m in rocks:
+        centre = (m.vertices[:, :2].min(axis=0) + m.vertices[:, :2].max(axis=0)) / 2
+        tiles.setdefault(tuple(np.floor(centre / tile_m).astype(int).tolist()), []).append(m)
+    out = []
+    for (i, j), group in sorted(tiles.items()):
+        offsets = np.cumsum([0] + [len(m.vertices) for m in group[:-1]])
+        out.append(Mesh(f"rocks_{i}_{j}", np.vstack([m.vertices for m in group]),
+                        np.vstack([m.triangles + k for m, k in zip(group, offsets)]).astype(np.int32)))
+    return out
 
 
 def raycasting_scene(meshes: list[Mesh]):

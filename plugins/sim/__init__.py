@@ -35,31 +35,58 @@ handshake too: the path follower is a commanding member, so at each of its comma
 waits for the drive command stamped with that time (the controller stamps a DriveCommand with its
 cmd_vel's stamp) and applies it from that time on. A closed-loop drive is then the same in every
 run, however slow the machine.
+
+Collisions (``collisions``, :class:`~sojourn.plugins.sim.contacts.Collision`): a message when a
+(rover link, obstacle) contact begins and, while it lasts, at most every ``collision_period_s`` of
+sim time, stamped in sim time, in the world frame. Kind ``body``: a link other than a wheel touches
+anything, the ground included (high-centred, the belly on the terrain): a real collision, also
+logged as a warning (at most every few seconds). Kind ``wheel``: a wheel touches a rock, which is
+normal climbing (a scorer ignores these). A wheel on the ground is never reported. The physics
+reads DART's contacts after every step (:mod:`sojourn.plugins.sim.contacts`); it changes nothing
+in the physics.
+
+Importing this package is cheap (no DART, no world builder): every process that meets the
+``sojourn/Collision`` type imports :mod:`sojourn.plugins.sim.contacts`, and with it this package.
+DART loads when the simulator starts, or when ``RoverPhysics``/``GroundTruth`` are first asked for.
 """
 
 from __future__ import annotations
 
+import importlib
 import threading
 import time
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from pydantic import BaseModel, Field
 
 from sojourn.core import codec
 from sojourn.core.plugin import Input, Output, Plugin
-from sojourn.core.tf import to_msg
 from sojourn.core.transforms import RigidTransform
-from sojourn.plugins.sim import terrain
+from sojourn.plugins.sim.contacts import BODY, Collision
 from sojourn.plugins.sim.encoders import Encoders, SlipModel
-from sojourn.plugins.sim.physics import MARS_GRAVITY, URDF, GroundTruth, RoverPhysics
 from sojourn.plugins.sojourner import DriveCommand
 from sojourn.schemas import Clock, Header, JointState, Odometry, Pose, Quaternion, Twist, Vector3
 from sojourn.schemas.nav import PoseWithCovariance, TwistWithCovariance
 
-__all__ = ["Encoders", "GroundTruth", "RoverPhysics", "Sim", "SlipModel", "StaticMesh"]
+if TYPE_CHECKING:
+    from sojourn.plugins.sim.physics import GroundTruth, RoverPhysics
+
+__all__ = ["Collision", "Encoders", "GroundTruth", "RoverPhysics", "Sim", "SlipModel", "StaticMesh"]
+
+_LAZY = {name: "sojourn.plugins.sim.physics" for name in ("RoverPhysics", "GroundTruth", "MARS_GRAVITY", "URDF")}
+_LAZY["terrain"] = "sojourn.plugins.sim.terrain"
+
+
+def __getattr__(name: str):
+    # DART and the world builder load on first use, not with the message type (see above).
+    if name in _LAZY:
+        module = importlib.import_module(_LAZY[name])
+        return module if name == "terrain" else getattr(module, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 _MAX_BEHIND_NS = 250_000_000   # further behind the wall clock than this (sim ns), stop catching up
+_COLLISION_WARN_EVERY_S = 5.0  # wall seconds between two warnings of body collisions
 
 
 class StaticMesh(BaseModel):
@@ -107,9 +134,13 @@ class Sim(Plugin):
                                                          "schedule before the first step; others join when they do")
         lockstep_timeout_s: float = Field(10.0, gt=0, description="lockstep: wall seconds a sensor may be late "
                                                                   "before it is logged as an error (by name)")
+        collision_period_s: float = Field(0.5, gt=0, description="collisions: while a (link, obstacle) contact "
+                                                                 "lasts, at most one message per this many sim "
+                                                                 "seconds (one always when it begins)")
 
     inputs = {"drive": Input(DriveCommand, queue=1)}   # only the newest command matters
-    outputs = {"clock": Output(Clock), "ground_truth": Output(Odometry), "joint_states": Output(JointState)}
+    outputs = {"clock": Output(Clock), "ground_truth": Output(Odometry), "joint_states": Output(JointState),
+               "collisions": Output(Collision)}
 
     def on_start(self) -> None:
         p = self.params
@@ -124,6 +155,8 @@ class Sim(Plugin):
             self.send_transforms(self._link_transforms(static=True, stamp=0), static=True)
         self._command: tuple[np.ndarray, np.ndarray] | None = None
         self._error: BaseException | None = None
+        self.body_collisions = 0
+        self._warned_at, self._unwarned = -float("inf"), 0
         self._stop = threading.Event()
         self.gate = None
         self.lockstep_waits, self.lockstep_wait_s = 0, 0.0
@@ -233,11 +266,37 @@ class Sim(Plugin):
             self.publish_state()
         if at_due or self.steps % self.clock_every == 0:
             self.publish("clock", Clock(clock=now))
+        if self.physics.contacts:
+            self.publish_collisions(now)
         if at_due:
             t = time.monotonic()
             self.gate.wait(due, self._stop, repeat_clock=lambda: self.publish("clock", Clock(clock=now)))
             self.lockstep_waits += 1
             self.lockstep_wait_s += time.monotonic() - t
+
+    def publish_collisions(self, stamp: int) -> None:
+        """A report of each contact episode that began on this step, or whose last report is
+        ``collision_period_s`` old."""
+        t, period = self.physics.time_s, self.params.collision_period_s
+        for episode in self.physics.contacts.values():
+            if episode.reported_s is not None and t - episode.reported_s < period - 1e-9:
+                continue
+            if episode.reported_s is None and episode.kind == BODY:
+                self._warn_collision(episode)
+            self.publish("collisions", episode.message(stamp, self.params.world_frame))
+            episode.reported_s = t
+
+    def _warn_collision(self, episode) -> None:
+        self.body_collisions += 1
+        now = time.monotonic()
+        if now - self._warned_at < _COLLISION_WARN_EVERY_S:
+            self._unwarned += 1
+            return
+        x, y, z = (float(v) for v in episode.position)
+        more = f" ({self._unwarned} more body collisions since the last warning)" if self._unwarned else ""
+        self.log.warning("collision: %s hit %s at (%.2f, %.2f, %.2f) m, t=%.3f s%s", episode.link, episode.obstacle,
+                         x, y, z, episode.start_s, more)
+        self._warned_at, self._unwarned = now, 0
 
     def _beat(self) -> None:
         """The state and clock of now, again: what a node waiting to join lockstep listens for."""
@@ -245,6 +304,8 @@ class Sim(Plugin):
         self.publish("clock", Clock(clock=self.sim_ns()))
 
     def publish_state(self) -> None:
+        from sojourn.core.tf import to_msg
+
         p, stamp = self.params, self.sim_ns()
         gt = self.physics.ground_truth()
         x, y, z = (float(v) for v in gt.position)
@@ -267,6 +328,8 @@ class Sim(Plugin):
 
     # -- the rover's links ------------------------------------------------------------------
     def _link_transforms(self, static: bool, stamp: int) -> list:
+        from sojourn.core.tf import to_msg
+
         base = self.params.base_frame
         return [to_msg(base if parent == "base_link" else parent, child, stamp, RigidTransform(t, q))
                 for parent, child, t, q in self.physics.link_transforms(welded=static)]
@@ -274,6 +337,9 @@ class Sim(Plugin):
 
 def make_physics(p: Sim.Params) -> RoverPhysics:
     """The physics the Sim plugin runs for its params (also for benches and tests in process)."""
+    from sojourn.plugins.sim import terrain
+    from sojourn.plugins.sim.physics import MARS_GRAVITY, URDF, RoverPhysics
+
     gravity, friction, urdf, z = p.gravity, p.friction, None, None
     encoders = None
     if p.encoder_ticks or p.slip.enabled:

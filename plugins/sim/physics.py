@@ -14,6 +14,12 @@ DART world, stepped at a fixed time step, with its wheels and steering driven li
 
 * Encoders (optional, :mod:`sojourn.plugins.sim.encoders`): slip and resolution applied to the
   wheel angles every ``encoder_period_s``; ``joint_states(measured=True)`` reads them.
+* Contacts (``track_contacts``, on by default): after every step the rover's contacts with the
+  static world are read from DART's last collision result and kept as episodes per (link,
+  obstacle) pair (:mod:`sojourn.plugins.sim.contacts`): ``contacts`` holds the ongoing ones,
+  ``contact_episodes`` every one begun (the newest 10 000). Read-only: the physics is the same
+  with it off. A step with only wheels on the ground costs a dictionary look-up per contact:
+  about 6 % of the step on the default world (six contacts), 13 % on the flat box ground (twelve).
 
 Poses are base_link's (the centre of the middle axle) in the world frame.
 """
@@ -21,6 +27,7 @@ Poses are base_link's (the centre of the middle axle) in the world frame.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -29,6 +36,7 @@ import dartpy as dart
 import numpy as np
 
 from sojourn.core.transforms import quat_from_matrix
+from sojourn.plugins.sim.contacts import BODY, WHEEL, ContactEpisode
 from sojourn.plugins.sim.encoders import Encoders
 from sojourn.plugins.sojourner import STEER_JOINTS, WHEEL_JOINTS
 
@@ -65,7 +73,8 @@ class RoverPhysics:
                  friction: float = 1.0, start: tuple[float, float, float] = (0.0, 0.0, 0.0),
                  urdf: str | Path = URDF, ground_size_m: float = 200.0, detector: str = "ode",
                  steer_gain: float = 20.0, terrain_urdf: str | Path | None = None,
-                 encoders: Encoders | None = None, encoder_period_s: float = 0.01):
+                 encoders: Encoders | None = None, encoder_period_s: float = 0.01,
+                 track_contacts: bool = True, contact_gap_s: float = 0.1):
         self.step_s = float(step_s)
         self.friction = float(friction)
         self.steer_gain = float(steer_gain)
@@ -102,6 +111,11 @@ class RoverPhysics:
         self._steps = 0
         self.wheel_velocity = np.zeros(6)
         self.steering_angle = np.zeros(4)
+        self.track_contacts = bool(track_contacts)
+        self.contact_gap_s = float(contact_gap_s)
+        self.contacts: dict[tuple[str, str], ContactEpisode] = {}
+        self.contact_episodes: deque[ContactEpisode] = deque(maxlen=10_000)
+        self._forget_contact_objects()
         self.reset_pose(*start)
 
     # -- the static world -------------------------------------------------------------------
@@ -116,6 +130,7 @@ class RoverPhysics:
             raise RuntimeError("DART could not parse a static URDF")
         self._set_friction(skel)
         self.world.addSkeleton(skel)
+        self._forget_contact_objects()
         return skel
 
     def add_static_urdf(self, path: str | Path) -> dart.dynamics.Skeleton:
@@ -152,6 +167,8 @@ class RoverPhysics:
         self.rover.getRootJoint().setPositions(np.array([0.0, 0.0, yaw, x, y, z]))
         if getattr(self, "encoders", None) is not None:
             self.encoders._true = None   # the wheels' angles restart: re-reference, keep the count
+        if getattr(self, "contacts", None):
+            self.contacts.clear()        # a jump, not a contact that goes on
 
     @property
     def time_s(self) -> float:
@@ -171,8 +188,119 @@ class RoverPhysics:
                 j.setCommand(0, max(-vmax, min(vmax, v)))
             self.world.step()
             self._steps += 1
+            if self.track_contacts:
+                self._read_contacts()
             if self.encoders is not None and self._steps % self._encoder_every == 0:
                 self._update_encoders()
+
+    # -- contacts ---------------------------------------------------------------------------
+    def _forget_contact_objects(self) -> None:
+        """Drop what is known of DART's collision objects: after the world changes, an address may
+        be reused by a new object (see _pair)."""
+        self._pairs: dict = {}
+        self._shape_roles: dict | None = None
+
+    def _roles_of_shapes(self) -> dict:
+        """Every collidable shape in the world → (name, role): role 'wheel' or 'body' for the rover's
+        links (named by link), 'ground' or 'obstacle' for the rest, named by their mesh file's stem
+        (mars_world's exported terrain has one ``<mesh name>.obj`` per collision shape, in
+        ``build_meshes`` order) or, for a primitive shape, by their link."""
+        wheels = {j.getChildBodyNode().getName() for j in self.wheels}
+        roles = {}
+        for k in range(self.world.getNumSkeletons()):
+            skel = self.world.getSkeleton(k)
+            rover = skel.getName() == self.rover.getName()
+            for b in range(skel.getNumBodyNodes()):
+                body = skel.getBodyNode(b)
+                for i in range(body.getNumShapeNodes()):
+                    node = body.getShapeNode(i)
+                    if node.getCollisionAspect() is None:
+                        continue
+                    shape = node.getShape()
+                    if rover:
+                        name = body.getName()
+                        role = WHEEL if name in wheels else BODY
+                    else:
+                        name = Path(shape.getMeshPath()).stem if shape.getType() == "MeshShape" else body.getName()
+                        role = "ground" if name == "ground" else "obstacle"
+                    # The Shape objects are held here, so pybind11 hands back these very objects
+                    # from a collision object's getShape(): the dictionary look-up is by identity.
+                    roles[shape] = (name, role)
+        return roles
+
+    def obstacle_names(self) -> list[str]:
+        """The names contacts give the static world's collision shapes, in the world's order: for a
+        mars_world terrain, its meshes in ``build_meshes`` order (the ground first)."""
+        return [name for name, role in self._roles_of_shapes().values() if role not in (WHEEL, BODY)]
+
+    def _pair(self, o1, o2):
+        """What a contact between two collision objects is: None (not the rover against the world,
+        or a wheel on the ground: never reported) or ((link, obstacle), kind, sign of the normal).
+        Cached by the collision objects' Python wrappers, as the cheapest key there is (a Python
+        attribute per object; asking for the shape as well would double the cost of a step's
+        look-ups): DART keeps one collision object per shape for the world's life, and pybind11
+        returns the same wrapper while one is held, which the cache does. Not by the objects'
+        ShapeFrame: with dartpy 6.20, holding a ShapeFrame got from a collision object until the
+        interpreter exits crashes it."""
+        if self._shape_roles is None:
+            self._shape_roles = self._roles_of_shapes()
+        a = self._shape_roles.get(o1.getShape())
+        b = self._shape_roles.get(o2.getShape())
+        if a is None or b is None:   # a skeleton added to the world directly: look again, once
+            self._shape_roles = self._roles_of_shapes()
+            a, b = self._shape_roles.get(o1.getShape()), self._shape_roles.get(o2.getShape())
+        result = None
+        if a is not None and b is not None:
+            sign = 1.0
+            if b[1] in (WHEEL, BODY):
+                a, b, sign = b, a, -1.0
+            if a[1] in (WHEEL, BODY) and b[1] not in (WHEEL, BODY) and not (a[1] == WHEEL and b[1] == "ground"):
+                result = ((a[0], b[0]), a[1], sign)
+        self._pairs[(o1, o2)] = result
+        return result
+
+    def _read_contacts(self) -> None:
+        touching = None
+        pairs = self._pairs
+        for c in self.world.getLastCollisionResult().getContacts():
+            o1, o2 = c.collisionObject1, c.collisionObject2
+            try:
+                pair = pairs[(o1, o2)]
+            except KeyError:
+                pair = self._pair(o1, o2)
+            if pair is None:
+                continue
+            # DART's normal points from the second object into the first: turn it to point into the
+            # rover's link.
+            key, kind, sign = pair
+            if touching is None:
+                touching = {}
+            acc = touching.get(key)
+            if acc is None:
+                touching[key] = acc = [kind, np.zeros(3), np.zeros(3), np.zeros(3), 0]
+            acc[1] += c.force
+            acc[2] += c.point
+            acc[3] += sign * c.normal
+            acc[4] += 1
+        if touching is None and not self.contacts:
+            return
+        t = self.world.getTime()
+        for key, (kind, force, point, normal, n) in (touching or {}).items():
+            episode = self.contacts.get(key)
+            if episode is None:
+                episode = self.contacts[key] = ContactEpisode(key[0], key[1], kind, start_s=t)
+                self.contact_episodes.append(episode)
+            f = float(np.linalg.norm(force))
+            episode.last_s = t
+            episode.steps += 1
+            episode.impulse += f * self.step_s
+            episode.peak_force = max(episode.peak_force, f)
+            episode.position = point / n
+            norm = float(np.linalg.norm(normal))
+            if norm > 0:
+                episode.normal = normal / norm
+        for key in [k for k, e in self.contacts.items() if t - e.last_s > self.contact_gap_s]:
+            del self.contacts[key]
 
     def _update_encoders(self) -> None:
         R = np.asarray(self.base.getWorldTransform().rotation())

@@ -1,0 +1,46 @@
+# Autonomous navigation through a rock field: the rover drives itself to goals on its own estimate.
+# The whole stack: sensors (LiDAR, depth camera, stereo camera, wheel encoders), the visual
+# odometry, the SLAM on LiDAR + visual odometry (map → odom on TF), the hazard map, the planner and
+# the navigator (nav_sim.yaml, nav_stack.yaml), in lockstep, recorded. The navigation reads the
+# rover's pose from TF's map → base_link, never the simulator's ground truth.
+#
+#   sojourn launch launch/navigate.yaml                         # waits for goals:
+#   sojourn nav goal 14 3 -n rover --wait                      #   (in another terminal)
+#   sojourn launch launch/navigate.yaml --arg 'waypoints=[{x: 12, y: 4}, {x: 20, y: -6}]' \
+#       --arg exit_after_waypoints=true                        # drives them in turn, then ends the run
+#   sojourn launch launch/navigate.yaml --arg world=plugins/mars_world/worlds/nav_dense.yaml
+name: navigate
+namespace: rover
+clock: sim
+sigint_timeout_s: 15              # the SLAM saves its map and the recorder closes its file on stop
+include:
+  - file: nav_sim.yaml
+    args: {world: "${world}", out: "${out}", speed: "${speed}", turn_rate: "${turn_rate}",
+           waypoints: "${waypoints}", exit_after_waypoints: "${exit_after_waypoints}", area: "${area}",
+           timeout_s: "${timeout_s}", start_x: "${start_x}", start_y: "${start_y}", start_yaw: "${start_yaw}",
+           wait_for: [lidar, depth_camera, stereo_camera, navigator]}
+args:
+  world: plugins/mars_world/worlds/nav_moderate.yaml
+  out: runs/navigate/navigate.mcap
+  maps: runs/navigate/slam
+  speed: 0.2
+  turn_rate: 0.5
+  waypoints: []                   # [{x, y, yaw}, ...] in map (the rover starts at its origin, facing +x)
+  exit_after_waypoints: false
+  area: [-30, -30, 30, 30]
+  timeout_s: 0
+  start_x: 0
+  start_y: 0
+  start_yaw: 0
+  camera_hz: 2
+plugins:
+  - name: stereo_camera
+    plugin: stereo_camera
+    params: {world: "${world}", rate_hz: "${camera_hz}"}
+  - name: visual_odometry
+    plugin: visual_odometry
+  - name: slam
+    plugin: slam
+    # The prior is the visual odometry's topic; map → odom goes to the wheels' odom on TF (REP-105).
+    params: {odometry: topic, odom_frame: visual_odom, tf_odom_frame: odom, save_to: "${maps}"}
+    remap: {odom: stereo/odom, map: slam/map, map_binary: slam/map_binary, pose: slam/pose, path: slam/path}

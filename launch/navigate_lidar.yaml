@@ -1,0 +1,32 @@
+# Autonomous navigation as navigate.yaml, with the SLAM on LiDAR + wheel odometry and no stereo
+# camera: the thesis's second combination (0.050 m on the figure-eight against LiDAR + visual
+# odometry's 0.058), at about half the compute. `make demo` and bench/nav.py run this one.
+#
+#   sojourn launch launch/navigate_lidar.yaml --arg 'waypoints=[{x: 12, y: 4}]' --arg exit_after_waypoints=true
+name: navigate_lidar
+namespace: rover
+clock: sim
+sigint_timeout_s: 15              # the SLAM saves its map and the recorder closes its file on stop
+include:
+  - file: nav_sim.yaml
+    args: {world: "${world}", out: "${out}", speed: "${speed}", turn_rate: "${turn_rate}",
+           waypoints: "${waypoints}", exit_after_waypoints: "${exit_after_waypoints}", area: "${area}",
+           timeout_s: "${timeout_s}", start_x: "${start_x}", start_y: "${start_y}", start_yaw: "${start_yaw}"}
+args:
+  world: plugins/mars_world/worlds/nav_moderate.yaml
+  out: runs/navigate/navigate.mcap
+  maps: runs/navigate/slam
+  speed: 0.2
+  turn_rate: 0.5
+  waypoints: []
+  exit_after_waypoints: false
+  area: [-30, -30, 30, 30]
+  timeout_s: 0
+  start_x: 0
+  start_y: 0
+  start_yaw: 0
+plugins:
+  - name: slam
+    plugin: slam                  # LiDAR scan + odom → base_link on TF (the wheels)
+    params: {save_to: "${maps}"}
+    remap: {map: slam/map, map_binary: slam/map_binary, pose: slam/pose, path: slam/path}
