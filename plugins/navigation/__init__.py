@@ -83,6 +83,9 @@ class PlanResult(Message):
     length_m: float = 0.0
     cost: float = Field(0.0, description="the path's integrated cost (free ground: its length in metres)")
     planning_ms: float = 0.0
+    goal_offset_m: float = Field(0.0, ge=0, description="how far the plan's end lies from the requested goal: "
+                                 "a goal too close to a hazard for the footprint is planned to the nearest cell "
+                                 "within the planner's goal tolerance")
     trigger: str = Field("", description="why this plan was made: request, period, blocked, strayed, map")
 
 

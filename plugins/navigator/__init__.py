@@ -144,6 +144,7 @@ class Navigator(Plugin):
 
     def _reset_goal_state(self) -> None:
         self.plan_ok = False
+        self.goal_offset = 0.0
         self.started_ns = self.last_plan_ns = self.progress_ns = self.blocked_since = 0
         self.best_distance = math.inf
         self.recovery: dict | None = None
@@ -243,6 +244,7 @@ class Navigator(Plugin):
         self.last_plan_ns = self.now()
         if msg.ok:
             self.plan_ok = True
+            self.goal_offset = msg.goal_offset_m
             plan = np.array([[ps.pose.position.x, ps.pose.position.y] for ps in msg.path.poses])
             self.controller.set_plan(plan)
             if self.recovery is None or self.recovery["kind"] == "clear":
@@ -315,7 +317,8 @@ class Navigator(Plugin):
         cmd = self.controller.compute_velocity_commands((x, y, yaw), self.velocity, self.dt,
                                                         self._cost_ahead(x, y, yaw))
         self.status.distance_remaining = cmd.remaining if not cmd.at_goal else distance
-        if cmd.at_goal or distance <= p.controller.goal_tolerance_m:
+        # At the plan's end, which the planner may have moved off a goal too close to a hazard.
+        if distance <= p.controller.goal_tolerance_m + (self.goal_offset if cmd.at_goal else 0.0):
             err = math.atan2(math.sin(self.goal_xy[2] - yaw), math.cos(self.goal_xy[2] - yaw))
             if abs(err) <= p.yaw_tolerance or p.yaw_tolerance > math.pi:
                 return self._finish("succeeded", f"reached: {distance:.2f} m from the goal, heading off by "
@@ -487,6 +490,10 @@ class Navigator(Plugin):
     def publish_status(self) -> None:
         # Idle or done too: `sojourn nav status` (and a late viewer) hears it within a period.
         self._publish(self.status)
+        # A request sent before the planner's subscription had matched is lost: ask again while
+        # no result comes (a live planner answers every request at once).
+        if self.status.state == "active" and self.now() - self.last_plan_ns > 1e9:
+            self._request()
 
     def _publish(self, status: NavStatus) -> None:
         status.header = self._header()

@@ -80,6 +80,9 @@ class Planner(Plugin):
                                            "this fraction of the stretch it replaces")
         waypoint_spacing_m: float = Field(0.25, gt=0, description="the published plan's spacing")
         stray_m: float = Field(0.6, gt=0, description="replan when the rover is further than this from the plan")
+        goal_tolerance_m: float = Field(0.2, ge=0, description="a goal too close to a hazard for the footprint is "
+                                        "planned to the nearest cell the footprint can reach within this (keep it "
+                                        "under the navigator's goal tolerance, which then counts it reached)")
         start_escape_m: float = Field(0.5, ge=0, description="inscribed cells within this of the rover are made "
                                       "passable (at the highest cost): a rover inside the inflation must get out")
 
@@ -87,6 +90,14 @@ class Planner(Plugin):
     outputs = {"plan": Output(Path), "plan_result": Output(PlanResult)}
 
     def on_start(self) -> None:
+        # Compile (or load from numba's on-disk cache) the search before the first goal: a cold
+        # compile takes seconds, which the navigator would take for a dead planner.
+        t = time.perf_counter()
+        warm = np.ones((8, 8), np.float32)
+        cells = astar(warm, (0, 0), (7, 7)).cells
+        smoothing.densify(smoothing.smooth(cells, warm), 1.0)
+        smoothing.path_cost(cells.astype(float), warm)
+        self.log.debug("search ready in %.2f s", time.perf_counter() - t)
         p = self.params
         self.pose = EstimatedPose(self.tf, p.map_frame, p.base_frame, timeout_s=0.0)
         self.costmap: tuple[np.ndarray, GridGeometry] | None = None
@@ -180,7 +191,9 @@ class Planner(Plugin):
         plan = Path(header=header, poses=poses)
         self.publish("plan", plan)
         length = float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) > 1 else 0.0
-        self._result(header, req, True, "", trigger, path=plan, length_m=length, cost=cost, planning_ms=ms)
+        offset = float(math.hypot(path[-1][0] - g.x, path[-1][1] - g.y))
+        self._result(header, req, True, "", trigger, path=plan, length_m=length, cost=cost, planning_ms=ms,
+                     goal_offset_m=offset)
 
     def _strayed(self, xy) -> bool:
         d = np.hypot(self.plan_xy[:, 0] - xy[0], self.plan_xy[:, 1] - xy[1])
@@ -196,6 +209,19 @@ class Planner(Plugin):
                                                trigger=trigger, **kw))
 
 
+def _nearest_free(cost: np.ndarray, cell: tuple[int, int], radius_cells: float) -> tuple[int, int] | None:
+    """The passable cell nearest ``cell`` within ``radius_cells``, or None."""
+    r = int(math.ceil(radius_cells))
+    r0, c0 = max(cell[0] - r, 0), max(cell[1] - r, 0)
+    patch = cost[r0:cell[0] + r + 1, c0:cell[1] + r + 1]
+    rows, cols = np.nonzero(np.isfinite(patch))
+    if not len(rows):
+        return None
+    d = np.hypot(rows + r0 - cell[0], cols + c0 - cell[1])
+    k = int(np.argmin(d))
+    return (int(rows[k] + r0), int(cols[k] + c0)) if d[k] <= radius_cells else None
+
+
 def plan_path(costs: np.ndarray, geometry: GridGeometry, start, goal, p: "Planner.Params",
               clear_radius: float = 0.0) -> tuple[np.ndarray | None, str, float]:
     """The smoothed path (M × 2, map metres) from ``start`` to ``goal`` over a cost map, with its cost
@@ -209,7 +235,13 @@ def plan_path(costs: np.ndarray, geometry: GridGeometry, start, goal, p: "Planne
         return None, f"the goal ({goal[0]:.2f}, {goal[1]:.2f}) is in a hazard (a rock, step or slope the rover " \
                      "cannot take)", 0.0
     if goal_cost == INSCRIBED:
-        return None, f"the goal ({goal[0]:.2f}, {goal[1]:.2f}) is too close to a hazard for the rover's footprint", 0.0
+        # Nav2's planner tolerance: a goal the footprint cannot reach exactly is planned to the
+        # nearest cell it can, if that lies within goal_tolerance_m (the navigator counts it reached).
+        near = _nearest_free(grid.cost, (gr, gc), p.goal_tolerance_m / g.resolution)
+        if near is None:
+            return None, (f"the goal ({goal[0]:.2f}, {goal[1]:.2f}) is too close to a hazard for the rover's "
+                          f"footprint (no free cell within {p.goal_tolerance_m:.2f} m)"), 0.0
+        (gr, gc), goal = near, tuple(float(v) for v in g.to_point(*near))
     # The rover may stand in the inflation (or, in a recovery, on what the map wrongly holds for a
     # hazard): let it out at the highest traversable cost rather than refuse to plan.
     escape = max(p.start_escape_m, clear_radius)
