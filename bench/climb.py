@@ -390,38 +390,29 @@ def main() -> None:
                       f"{t.extra['dy']:.3f}, {t.extra['yaw']:.1f}", flush=True)
             rows.append((h, trials))
 
+    def slope_sweep(trial, extra=lambda t: "") -> list:
+        rows = []
+        for deg in slopes:
+            trials = []
+            for v in speeds:
+                t = trial(deg, v)
+                trials.append(t)
+                print(f"{deg:6.0f}{v:7.2f}  {t.cells()}{extra(t)}", flush=True)
+            rows.append((deg, trials))
+        return rows
+
     print("\n3a. up a ramp of slope θ from flat ground")
     print(f"{'θ°':>6}{'v m/s':>7}  {HEAD}")
-    up_rows = []
-    for deg in slopes:
-        trials = []
-        for v in speeds:
-            t = ramp_trial(deg, v, where(), a.detector)
-            trials.append(t)
-            print(f"{deg:6.0f}{v:7.2f}  {t.cells()}", flush=True)
-        up_rows.append((deg, trials))
+    up_rows = slope_sweep(lambda deg, v: ramp_trial(deg, v, where(), a.detector))
 
     print("\n3b. up a slope θ from rest on it, 1 m")
     print(f"{'θ°':>6}{'v m/s':>7}  {HEAD}")
-    on_rows = []
-    for deg in slopes:
-        trials = []
-        for v in speeds:
-            t = plane_trial(deg, v, "up", where(), a.detector)
-            trials.append(t)
-            print(f"{deg:6.0f}{v:7.2f}  {t.cells()}", flush=True)
-        on_rows.append((deg, trials))
+    on_rows = slope_sweep(lambda deg, v: plane_trial(deg, v, "up", where(), a.detector))
 
     print("\n3c. across a side slope θ (along its contour, uphill on the left), from rest on it, 1 m")
     print(f"{'θ°':>6}{'v m/s':>7}  {HEAD}  slide down m/m, yaw° at the end")
-    across_rows = []
-    for deg in slopes:
-        trials = []
-        for v in speeds:
-            t = plane_trial(deg, v, "across", where(), a.detector)
-            trials.append(t)
-            print(f"{deg:6.0f}{v:7.2f}  {t.cells()}  {t.extra['slide']:.3f}, {t.extra['yaw']:.1f}", flush=True)
-        across_rows.append((deg, trials))
+    across_rows = slope_sweep(lambda deg, v: plane_trial(deg, v, "across", where(), a.detector),
+                              lambda t: f"  {t.extra['slide']:.3f}, {t.extra['yaw']:.1f}")
 
     def fmt(value, unit: str, tried) -> str:
         if value is None:

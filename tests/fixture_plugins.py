@@ -151,6 +151,25 @@ class LockstepDriver(Plugin):
                                            steering_angle=np.zeros(4)))
 
 
+def rock_field_grid(geometry, rocks=(), walls=()):
+    """The hazard map's HazardGrid as its depth camera would leave it over flat ground seen from close
+    by, with round rocks (x, y, radius) and walls of rock (segments x0, y0, x1, y1, 0.2 m thick),
+    0.3 m tall."""
+    from sojourn.plugins.hazard_map.grid import CostConfig, HazardGrid
+    grid = HazardGrid(geometry, CostConfig())
+    for name in ("height", "step", "slope", "roughness"):
+        grid.layers[name][:] = 0.0
+    grid.layers["range_m"][:] = 1.0
+    rows, cols = np.mgrid[0:geometry.height, 0:geometry.width]
+    x, y = geometry.to_point(rows, cols)
+    for cx, cy, r in rocks:
+        grid.layers["height"][np.hypot(x - cx, y - cy) <= r] = 0.3
+    for x0, y0, x1, y1 in walls:
+        t = np.clip(((x - x0) * (x1 - x0) + (y - y0) * (y1 - y0)) / ((x1 - x0) ** 2 + (y1 - y0) ** 2), 0, 1)
+        grid.layers["height"][np.hypot(x - x0 - t * (x1 - x0), y - y0 - t * (y1 - y0)) <= 0.1] = 0.3
+    return grid
+
+
 class FlatRover(Plugin):
     """A planar rover for the navigator's tests, on the wall clock: it integrates cmd_vel (v, ω) as
     a unicycle and publishes odom → base_link (Odometry on `odom` and TF) under a fixed map → odom,
@@ -173,22 +192,11 @@ class FlatRover(Plugin):
         import math
         from sojourn.core.tf import to_msg
         from sojourn.core.transforms import RigidTransform
-        from sojourn.plugins.hazard_map.grid import CostConfig, HazardGrid
         from sojourn.plugins.navigation.costmap import GridGeometry
         self.math, self.to_msg, self.RT = math, to_msg, RigidTransform
         self.x = self.y = self.yaw = 0.0
         self.v = self.w = 0.0
-        g = GridGeometry.centred(0, 0, self.params.size_m, 0.1)
-        grid = HazardGrid(g, CostConfig())
-        for name in ("height", "step", "slope", "roughness"):
-            grid.layers[name][:] = 0.0
-        grid.layers["range_m"][:] = 1.0
-        rows, cols = np.mgrid[0:g.height, 0:g.width]
-        cx, cy = g.to_point(rows, cols)
-        for x, y, r in self.params.rocks:            # as the depth camera would see them: 0.3 m tall
-            inside = np.hypot(cx - x, cy - y) <= r
-            grid.layers["height"][inside] = 0.3
-            grid.lidar[inside] = 6
+        grid = rock_field_grid(GridGeometry.centred(0, 0, self.params.size_m, 0.1), self.params.rocks)
         self.grid, self.costs = grid, grid.costs()
         ox, oy, oyaw = self.params.map_offset
         self.send_transforms([to_msg("map", "odom", 0, RigidTransform.from_pose2d(ox, oy, oyaw))], static=True)

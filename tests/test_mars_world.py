@@ -68,15 +68,20 @@ def test_a_bad_field_names_the_file_the_line_and_the_field(tmp_path):
         load_world(tmp_path / "missing.yaml")
 
 
-def test_the_same_seed_gives_the_same_meshes_and_another_seed_others(default_world):
-    cfg, meshes = default_world
-    again = build_meshes(WorldConfig.model_validate(cfg.model_dump()))
+def assert_seeded(cfg, meshes) -> None:
+    """The same configuration gives the same meshes bit for bit; another seed, another relief and
+    other rocks (also used by test_nav_worlds)."""
+    again = build_meshes(WorldConfig.model_validate_json(cfg.model_dump_json()))
     assert [m.name for m in again] == [m.name for m in meshes]
     assert all(np.array_equal(a.vertices, b.vertices) and np.array_equal(a.triangles, b.triangles)
                for a, b in zip(again, meshes))
     other = build_meshes(cfg.model_copy(update={"seed": cfg.seed + 1}))
     assert not np.array_equal(other[0].vertices, meshes[0].vertices)  # the relief
     assert not np.array_equal(other[1].vertices, meshes[1].vertices)  # the rocks
+
+
+def test_the_same_seed_gives_the_same_meshes_and_another_seed_others(default_world):
+    assert_seeded(*default_world)
 
 
 def test_no_rock_reaches_into_a_keep_out_area(default_world):

@@ -12,10 +12,11 @@ import pytest
 from scipy.integrate import quad
 
 from sojourn.plugins.mars_world import (
-    DEFAULT_WORLD, Mesh, WorldConfig, WorldError, WorldTruth, build_meshes, clearance_at, export_urdf, height_at,
+    DEFAULT_WORLD, Mesh, WorldError, WorldTruth, build_meshes, clearance_at, export_urdf, height_at,
     load_world, obstacle_grid, rock_footprints, segment_blocked,
 )
 from sojourn.plugins.mars_world.world import Crater, Mesa, SizeFrequency
+from test_mars_world import assert_seeded
 
 WORLDS = DEFAULT_WORLD.parent
 NAMES = ("sparse", "moderate", "dense")
@@ -111,13 +112,7 @@ def test_densities_rise_from_sparse_to_dense(nav):
 
 def test_the_same_seed_gives_the_same_meshes_and_another_seed_others(nav):
     cfg, meshes, _ = nav["sparse"]
-    again = build_meshes(WorldConfig.model_validate_json(cfg.model_dump_json()))
-    assert [m.name for m in again] == [m.name for m in meshes]
-    assert all(np.array_equal(a.vertices, b.vertices) and np.array_equal(a.triangles, b.triangles)
-               for a, b in zip(again, meshes))
-    other = build_meshes(cfg.model_copy(update={"seed": cfg.seed + 1}))
-    assert not np.array_equal(other[0].vertices, meshes[0].vertices)  # the relief
-    assert not np.array_equal(other[1].vertices, meshes[1].vertices)  # the rocks
+    assert_seeded(cfg, meshes)
 
 
 def test_a_world_without_the_new_fields_dumps_as_before():

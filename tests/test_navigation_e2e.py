@@ -5,8 +5,6 @@ navigator, in lockstep), without a collision; and nothing of the navigation read
 from __future__ import annotations
 
 import ast
-import json
-import math
 from pathlib import Path
 
 import numpy as np

@@ -8,26 +8,16 @@ import math
 
 import numpy as np
 
-from sojourn.plugins.hazard_map.grid import CostConfig, HazardGrid
+from fixture_plugins import rock_field_grid
+
+from sojourn.plugins.hazard_map.grid import CostConfig
 from sojourn.plugins.navigation.costmap import INSCRIBED, GridGeometry
 from sojourn.plugins.planner import Planner, plan_path
 
 
 def costmap(rocks=(), walls=()) -> tuple[np.ndarray, GridGeometry]:
-    """Flat ground seen everywhere, round rocks (x, y, r) and wall segments of rock (x0, y0, x1, y1)."""
     g = GridGeometry.centred(0, 0, 20, 0.1)
-    grid = HazardGrid(g, CostConfig())
-    for name in ("height", "step", "slope", "roughness"):
-        grid.layers[name][:] = 0.0
-    grid.layers["range_m"][:] = 1.0
-    rows, cols = np.mgrid[0:g.height, 0:g.width]
-    x, y = g.to_point(rows, cols)
-    for cx, cy, r in rocks:
-        grid.layers["height"][np.hypot(x - cx, y - cy) <= r] = 0.3
-    for x0, y0, x1, y1 in walls:
-        t = np.clip(((x - x0) * (x1 - x0) + (y - y0) * (y1 - y0)) / ((x1 - x0) ** 2 + (y1 - y0) ** 2), 0, 1)
-        grid.layers["height"][np.hypot(x - x0 - t * (x1 - x0), y - y0 - t * (y1 - y0)) <= 0.1] = 0.3
-    return grid.costs(), g
+    return rock_field_grid(g, rocks, walls).costs(), g
 
 
 P = Planner.Params()
