@@ -181,6 +181,8 @@ class FlatRover(Plugin):
         rocks: list[tuple[float, float, float]] = Field(default_factory=list)
         ghosts: list[tuple[float, float, float]] = Field(default_factory=list)
         map_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        jump_after_m: float = 0.0          # > 0: map → odom jumps by `jump` once the rover has driven this far
+        jump: tuple[float, float, float] = (0.0, 0.0, 0.0)
         publish_costmap: bool = True
         publish_odom: bool = True
         size_m: float = 24.0
@@ -198,8 +200,7 @@ class FlatRover(Plugin):
         self.v = self.w = 0.0
         grid = rock_field_grid(GridGeometry.centred(0, 0, self.params.size_m, 0.1), self.params.rocks)
         self.grid, self.costs = grid, grid.costs()
-        ox, oy, oyaw = self.params.map_offset
-        self.send_transforms([to_msg("map", "odom", 0, RigidTransform.from_pose2d(ox, oy, oyaw))], static=True)
+        self.driven = 0.0
         self.bearings = np.linspace(-math.pi / 2, math.pi / 2, 361)
         self.last = time.monotonic()
         self.every(1.0 / self.params.rate_hz, self.step)
@@ -213,6 +214,7 @@ class FlatRover(Plugin):
         math = self.math
         now = time.monotonic()
         dt, self.last = now - self.last, now
+        self.driven += abs(self.v) * dt
         self.x += self.v * math.cos(self.yaw) * dt
         self.y += self.v * math.sin(self.yaw) * dt
         self.yaw += self.w * dt
@@ -220,11 +222,21 @@ class FlatRover(Plugin):
             return
         stamp = self.now()
         pose = Pose(position=Vector3(x=self.x, y=self.y), orientation=Quaternion.from_yaw(self.yaw))
-        self.send_transforms([self.to_msg("odom", "base_link", stamp, self.RT.from_pose2d(self.x, self.y, self.yaw))])
+        self.send_transforms([self.to_msg("odom", "base_link", stamp, self.RT.from_pose2d(self.x, self.y, self.yaw)),
+                              self.to_msg("map", "odom", stamp, self._map_from_odom())])
         self.publish("odom", Odometry(header=Header(stamp=stamp, frame_id="odom"), child_frame_id="base_link",
                                       pose=PoseWithCovariance(pose=pose)))
 
+    def _map_from_odom(self):
+        # As a SLAM would have it: a correction on TF, which a loop closure can make jump.
+        ox, oy, oyaw = self.params.map_offset
+        offset = self.RT.from_pose2d(ox, oy, oyaw)
+        if self.params.jump_after_m and self.driven > self.params.jump_after_m:
+            offset = self.RT.from_pose2d(*self.params.jump) @ offset
+        return offset
+
     def _world_pose(self):
+        # The rocks stay where they are: the world is the map before any jump.
         ox, oy, oyaw = self.params.map_offset
         return self.RT.from_pose2d(ox, oy, oyaw) @ self.RT.from_pose2d(self.x, self.y, self.yaw)
 

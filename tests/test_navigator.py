@@ -16,7 +16,7 @@ from conftest import Collector, launched, sojourn, wait_for
 from test_faults import node_pid
 
 from sojourn.core import codec
-from sojourn.plugins.navigation import NavStatus
+from sojourn.plugins.navigation import NavStatus, PlanResult
 from sojourn.schemas import Header, Odometry, Pose, PoseStamped, Quaternion, TwistStamped, Vector3
 
 FAST = "{speed: 1.0, max_turn_rate: 1.5, max_accel: 2.0, max_angular_accel: 4.0, lookahead_m: 0.5}"
@@ -161,3 +161,29 @@ def test_a_dead_planner_stops_the_rover_and_no_map_fails_after_waiting(tmp_path,
         goals.put(goal_msg(2.0, 0.0))
         no_map = final(statuses, "goal-1")
         assert no_map.state == "failed" and "gave up waiting" in no_map.reason and "no cost map" in no_map.reason
+
+
+def test_a_jump_of_the_estimate_replans_at_once_without_a_lurch(tmp_path, namespace, port):
+    # 3 m into the drive the SLAM's correction jumps 0.4 m aside and 6° (a loop closure).
+    rover = "{jump_after_m: 3.0, jump: [0.0, 0.4, 0.1]}"
+    with launched(tmp_path, namespace, port, body(rover), "rover", "planner", "navigator") as run:
+        s = run.session
+        statuses = Collector(s, f"{namespace}/nav/status", NavStatus)
+        results = Collector(s, f"{namespace}/plan_result", PlanResult)
+        cmds = Collector(s, f"{namespace}/cmd_vel", TwistStamped)
+        goals = s.declare_publisher(f"{namespace}/goal")
+        wait_for(lambda: goals.matching_status.matching, what="the navigator's goal input")
+        goals.put(goal_msg(8.0, 0.0))
+        done = final(statuses, "goal-1", timeout=40)
+        assert done.state == "succeeded", done
+        phases = [st.phase for st in list(statuses.items)]
+        assert not any(p.startswith("recovery") for p in phases), phases
+        with results.lock:
+            assert any(r.trigger == "replan" for r in results.items), [r.trigger for r in results.items]
+        with cmds.lock:
+            twist = np.array([(c.twist.linear.x, c.twist.angular.z) for c in cmds.items])
+        moving = (np.abs(twist[1:]).sum(axis=1) > 0) & (np.abs(twist[:-1]).sum(axis=1) > 0)
+        step = np.abs(np.diff(twist, axis=0))[moving]
+        dt = 0.1
+        assert step[:, 0].max() <= 2.0 * dt + 1e-6 and step[:, 1].max() <= 4.0 * dt + 1e-6, step.max(axis=0)
+    assert "the estimate jumped" in run.out, run.out[-2000:]

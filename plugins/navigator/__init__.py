@@ -91,7 +91,9 @@ class Navigator(Plugin):
         recoveries: list[Recovery] = Field(default_factory=lambda: ["clear", "back_off", "turn", "wait"],
                                            description="tried in turn, one per trouble, round again")
         max_recoveries: int = Field(4, ge=0, description="recoveries per goal before it fails")
-        back_off_m: float = 0.3
+        back_off_m: float = Field(0.3, gt=0, description="how far the back_off recovery reverses, m")
+        jump_m: float = Field(0.15, gt=0, description="the estimate moving this much more than the command "
+                              "could in one period is a jump (a loop closure): replan at once")
         status_hz: float = Field(2.0, gt=0, description="status messages per second of the run's clock, "
                                  "whatever the state")
         waypoints: list[Waypoint] = Field(default_factory=list, description="goals sent to itself one after "
@@ -124,7 +126,7 @@ class Navigator(Plugin):
         self.pose_of = EstimatedPose(self.tf, p.map_frame, p.base_frame)
         self.controller = PursuitController(p.controller)
         self.dt = 1.0 / p.rate_hz
-        self.goals = 0
+        self.goals = self.jumps = 0
         self.status = NavStatus()
         self.goal_xy: tuple[float, float, float] | None = None
         self.scan_points: np.ndarray | None = None       # latest scan in base_link (N × 2)
@@ -148,6 +150,7 @@ class Navigator(Plugin):
         self.started_ns = self.last_plan_ns = self.progress_ns = self.blocked_since = 0
         self.best_distance = math.inf
         self.recovery: dict | None = None
+        self.last_pose: tuple[float, float, float] | None = None
         self.recoveries_done = 0
         self.last_reason = ""
         self.speeds: list[float] = []
@@ -282,6 +285,12 @@ class Navigator(Plugin):
             self.exiting = True
             self.log.info("waypoints done: exiting")
             self._rt.request_stop()
+        if (v, w) != (0.0, 0.0):
+            # Every motion within the acceleration limits (recoveries, the final turn too); a stop
+            # is a stop at once.
+            c, (v0, w0) = self.params.controller, self.velocity
+            v = float(np.clip(v, v0 - c.max_accel * self.dt, v0 + c.max_accel * self.dt))
+            w = float(np.clip(w, w0 - c.max_angular_accel * self.dt, w0 + c.max_angular_accel * self.dt))
         self.send(v, w, stamp)
 
     def _navigate(self, stamp: int) -> tuple[float, float]:
@@ -292,6 +301,7 @@ class Navigator(Plugin):
         except TransformError as e:
             return self._wait_or_fail(now, f"no pose in {p.map_frame} yet: {e}")
         x, y, yaw = float(pose.translation[0]), float(pose.translation[1]), pose.yaw
+        self._check_jump(x, y, yaw)
         self.status.pose = Pose2D(x=x, y=y, theta=yaw)
         if self.timeout_ns is None:
             self.timeout_ns = self._timeout_ns(math.hypot(self.goal_xy[0] - x, self.goal_xy[1] - y)) + now - self.started_ns
@@ -329,6 +339,22 @@ class Navigator(Plugin):
         self._phase("turning on the spot" if cmd.turning_in_place else "driving")
         self.speeds.append(abs(cmd.v))
         return self._blocked_check(now, cmd.v, cmd.omega)
+
+    def _check_jump(self, x: float, y: float, yaw: float) -> None:
+        """The estimate moving further in one command period than the rover can (a loop closure
+        corrected it): plan again from where it now is, and find it on the plan anew. The command's
+        acceleration limits keep the rover from lurching meanwhile."""
+        last, self.last_pose = self.last_pose, (x, y, yaw)
+        if last is None:
+            return
+        reach = abs(self.velocity[0]) * self.dt + self.params.jump_m
+        turned = abs(math.atan2(math.sin(yaw - last[2]), math.cos(yaw - last[2])))
+        if math.hypot(x - last[0], y - last[1]) > reach or turned > abs(self.velocity[1]) * self.dt + 0.1:
+            self.jumps += 1
+            self.log.info("the estimate jumped %.2f m, %.1f° in one command period: replanning (%d so far)",
+                          math.hypot(x - last[0], y - last[1]), math.degrees(turned), self.jumps)
+            self.controller.relocate()
+            self._request(replan=True)
 
     def _blocked_check(self, now: int, v: float, w: float) -> tuple[float, float]:
         """The safety stop: a return in the corridor ahead (or, turning on the spot, within the turn

@@ -64,6 +64,7 @@ class PursuitController:
         self.cfg = cfg
         self.track: Track | None = None
         self.progress = 0.0
+        self.window: float | None = None      # a one-off search window along the plan (relocate)
         self.turning = False
 
     def set_plan(self, plan: np.ndarray) -> None:
@@ -72,12 +73,18 @@ class PursuitController:
         self.track = Track(plan) if len(plan) >= 2 else None
         self.progress = 0.0
 
+    def relocate(self) -> None:
+        """The estimate jumped (a loop closure): look for the rover along the whole plan again,
+        not only just ahead of where it was."""
+        self.progress = 0.0
+        self.window = None if self.track is None else self.track.length
+
     def compute_velocity_commands(self, pose, velocity, dt: float, cost_ahead: float = 0.0) -> Command:
         c, track = self.cfg, self.track
         x, y, yaw = pose
         if track is None:
             return self._limited(0.0, 0.0, velocity, dt, 0.0, 0.0, False, False)
-        window = max(2.0 * c.lookahead_m, 1.0)
+        window, self.window = self.window or max(2.0 * c.lookahead_m, 1.0), None
         s, _ = track.project((x, y), self.progress, self.progress + window)
         self.progress = max(s, self.progress)
         remaining = track.length - self.progress
