@@ -2,7 +2,8 @@
 rock density, driven headless in lockstep by launch/navigate_lidar.yaml (or --launch), scored on the
 ground truth afterwards.
 
-    .venv/bin/python bench/nav.py                    # 3 worlds × 10 legs, goals 15–30 m apart (~1 h here)
+    .venv/bin/python bench/nav.py                    # 3 worlds × 10 legs, goals 15–30 m apart (~1.5 h here)
+    .venv/bin/python bench/nav.py --hi 20 --speed 0.25   # goals 15–20 m apart at 0.25 m/s (~50 min here)
     .venv/bin/python bench/nav.py --quick            # 3 worlds × 2 legs
     .venv/bin/python bench/nav.py --worlds dense --legs 4 --seed 3
 
@@ -163,6 +164,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--worlds", default="sparse,moderate,dense")
     ap.add_argument("--legs", type=int, default=10, help="start–goal pairs per world")
+    ap.add_argument("--lo", type=float, default=15.0, help="least distance of a leg's goal, m")
+    ap.add_argument("--hi", type=float, default=30.0, help="largest distance of a leg's goal, m")
     ap.add_argument("--quick", action="store_true", help="2 legs per world")
     ap.add_argument("--seed", type=int, default=1, help="seed of the goals")
     ap.add_argument("--speed", type=float, default=0.2, help="commanded cruise speed, m/s")
@@ -178,7 +181,7 @@ def main() -> None:
         world = TrueWorld(world_path(name))
         sf = world.cfg.rock_field.size_frequency
         densities[name] = sf.k if sf is not None else math.nan
-        legs = world.legs(legs_n, np.random.default_rng([a.seed, i]))
+        legs = world.legs(legs_n, np.random.default_rng([a.seed, i]), a.lo, a.hi)
         print(f"{name}: k = {densities[name]:.2f}, legs {legs}", flush=True)
         rec = out / f"{name}.mcap"
         wall, _ = drive(Path(a.launch), world_path(name), legs, rec, a.speed)
