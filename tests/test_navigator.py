@@ -56,7 +56,8 @@ def positions(odom: Collector) -> np.ndarray:
 
 def test_goals_reached_refused_failed_preempted_cancelled(tmp_path, namespace, port):
     rock = (3.0, 0.0, 0.6)
-    with launched(tmp_path, namespace, port, body(f"{{rocks: [[{rock[0]}, {rock[1]}, {rock[2]}]]}}"),
+    with launched(tmp_path, namespace, port, body(f"{{rocks: [[{rock[0]}, {rock[1]}, {rock[2]}]]}}",
+                                                  "area: [-20, -20, 20, 20]"),
                   "rover", "planner", "navigator") as run:
         s = run.session
         statuses = Collector(s, f"{namespace}/nav/status", NavStatus)
@@ -75,9 +76,13 @@ def test_goals_reached_refused_failed_preempted_cancelled(tmp_path, namespace, p
         goals.put(goal_msg(1.0, 1.0, frame="world"))
         assert "ground truth" in final(statuses, "goal-2").reason
 
+        # Off the operating area (the world's edge): refused.
+        goals.put(goal_msg(50.0, 0.0))
+        assert "outside the operating area" in final(statuses, "goal-3").reason
+
         # A goal inside the rock: failed at once with the reason, the rover not moved.
         goals.put(goal_msg(3.0, 0.0))
-        in_rock = final(statuses, "goal-3")
+        in_rock = final(statuses, "goal-4")
         assert in_rock.state == "failed" and "in a hazard" in in_rock.reason, in_rock
         assert np.abs(positions(odom)).max() < 0.05
 
@@ -85,31 +90,31 @@ def test_goals_reached_refused_failed_preempted_cancelled(tmp_path, namespace, p
         out = sojourn("nav", "goal", "6", "0", "--yaw", "0.5", "--wait", "--timeout", "60", "-n", namespace,
                       "--connect", f"tcp/127.0.0.1:{port}", timeout=90)
         assert out.returncode == 0, out.stdout
-        assert "goal-4 succeeded" in out.stdout and "driving" in out.stdout, out.stdout
+        assert "goal-5 succeeded" in out.stdout and "driving" in out.stdout, out.stdout
         track = positions(odom)
         assert math.hypot(*(track[-1] - (6.0, 0.0))) < 0.3
         clearance = np.hypot(track[:, 0] - rock[0], track[:, 1] - rock[1]).min() - rock[2]
         assert clearance > 0.36, f"came within {clearance:.2f} m of the rock's edge"
-        assert abs(final(statuses, "goal-4").pose.theta - 0.5) < 0.3
+        assert abs(final(statuses, "goal-5").pose.theta - 0.5) < 0.3
 
         # Preempted by a new goal, which is then cancelled from the CLI: the rover stops.
         goals.put(goal_msg(6.0, 4.0))
-        wait_for(lambda: any(st.goal_id == "goal-5" and st.phase == "driving" for st in list(statuses.items)),
-                 what="goal-5 driving")
-        goals.put(goal_msg(2.0, 4.0))
-        preempted = final(statuses, "goal-5")
-        assert preempted.state == "cancelled" and "preempted by goal-6" in preempted.reason
         wait_for(lambda: any(st.goal_id == "goal-6" and st.phase == "driving" for st in list(statuses.items)),
                  what="goal-6 driving")
+        goals.put(goal_msg(2.0, 4.0))
+        preempted = final(statuses, "goal-6")
+        assert preempted.state == "cancelled" and "preempted by goal-7" in preempted.reason
+        wait_for(lambda: any(st.goal_id == "goal-7" and st.phase == "driving" for st in list(statuses.items)),
+                 what="goal-7 driving")
         out = sojourn("nav", "cancel", "-n", namespace, "--connect", f"tcp/127.0.0.1:{port}")
         assert out.returncode == 0, out.stdout
-        cancelled = final(statuses, "goal-6")
+        cancelled = final(statuses, "goal-7")
         assert cancelled.state == "cancelled" and "cancelled on request" in cancelled.reason
         time.sleep(0.5)
         with cmds.lock:
             assert all(c.twist.linear.x == 0 and c.twist.angular.z == 0 for c in cmds.items[-3:])
         out = sojourn("nav", "status", "-n", namespace, "--connect", f"tcp/127.0.0.1:{port}")
-        assert out.returncode == 0 and "goal-6 cancelled" in out.stdout, out.stdout
+        assert out.returncode == 0 and "goal-7 cancelled" in out.stdout, out.stdout
 
 
 def test_safety_stop_recoveries_and_a_timeout(tmp_path, namespace, port):
