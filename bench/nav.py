@@ -11,8 +11,9 @@ Each world is one run: the rover starts at the origin and drives its legs one af
 goal a waypoint where the straight line from the leg's start passes a rock too tall to climb (so
 the leg needs a detour) and that the true world can reach at the rover's clearance. A leg's start
 is where the previous one truly ended. Per leg: the outcome, body collisions, time, the path
-driven, its ratio to the shortest collision-free path on the true world at the same clearance
-(A* on the rock outlines and slopes from the meshes, inflated by the rover's radius, smoothed),
+driven, its ratio to the shortest collision-free path between the same true start and end on the true world at
+the same clearance (A* on the rock outlines and slopes from the meshes, inflated by the rover's
+radius, smoothed),
 the arrival error (the SLAM's estimate against the truth when the goal ended), the least clearance
 to a rock along the way, and the mean speed against the commanded one.
 """
@@ -120,14 +121,16 @@ def score(name: str, world: TrueWorld, rec: Path, speed: float, picture: Path | 
     for r in results:
         inside = (run.truth.stamps >= r.start_ns) & (run.truth.stamps <= r.end_ns)
         driven = world_from_map.apply(run.truth.positions[inside])[:, :2]
-        if len(driven) < 2:
-            continue
-        goal_w = world_from_map.apply(np.array([[r.goal[0], r.goal[1], 0.0]]))[0, :2]
-        shortest = world.shortest(tuple(driven[0]), tuple(goal_w))
+        if len(driven) == 0:      # ended before a pose was recorded in it: where the rover stood
+            at = np.array([min(max(r.start_ns, int(run.truth.stamps[0])), int(run.truth.stamps[-1]))])
+            driven = world_from_map.apply(run.truth.at(at).positions)[:, :2]
+        # The shortest clear path between where the rover truly started and truly stopped: the
+        # path's efficiency, apart from where the estimate put the goal (the arrival error).
+        shortest = world.shortest(tuple(driven[0]), tuple(driven[-1])) if len(driven) > 1 else 0.0
         clearance = float(np.min(world.truth.clearance_at(driven[::10], world.costs.max_height_m)))
         rows.append({"world": name, "goal": r.goal_id, "outcome": r.state, "collisions": r.collisions,
                      "time_s": r.time_s, "path_m": r.path_m, "shortest_m": shortest,
-                     "ratio": r.path_m / shortest if r.state == "succeeded" and shortest > 0 else math.nan,
+                     "ratio": r.path_m / shortest if r.state == "succeeded" and shortest > 1.0 else math.nan,
                      "arrival_m": r.arrival_error_m, "miss_m": r.miss_m, "clearance_m": clearance,
                      "speed_ratio": r.mean_speed / speed, "recoveries": r.recoveries, "reason": r.reason})
     if picture is not None:
@@ -148,7 +151,7 @@ def table(rows: list[dict]) -> str:
 
 def summary(rows: list[dict], densities: dict[str, float]) -> str:
     lines = ["| world | k | legs | success | collisions | median ratio | arrival error mean / max [m] | "
-             "least clearance [m] | speed / commanded |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "least clearance [m] | speed / commanded (reached) |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for name in dict.fromkeys(r["world"] for r in rows):
         rs = [r for r in rows if r["world"] == name]
         ok = [r for r in rs if r["outcome"] == "succeeded"]
@@ -156,7 +159,7 @@ def summary(rows: list[dict], densities: dict[str, float]) -> str:
         lines.append(f"| {name} | {densities[name]:.2f} | {len(rs)} | {len(ok)}/{len(rs)} | "
                      f"{sum(r['collisions'] for r in rs)} | {np.nanmedian([r['ratio'] for r in ok]) if ok else math.nan:.2f} | "
                      f"{np.nanmean(arr):.3f} / {np.nanmax(arr):.3f} | {min(r['clearance_m'] for r in rs):.2f} | "
-                     f"{np.mean([r['speed_ratio'] for r in rs]):.2f} |")
+                     f"{np.mean([r['speed_ratio'] for r in ok]) if ok else math.nan:.2f} |")
     return "\n".join(lines)
 
 
@@ -172,6 +175,7 @@ def main() -> None:
     ap.add_argument("--launch", default=str(ROOT / "launch" / "navigate_lidar.yaml"))
     ap.add_argument("--out", default=str(ROOT / "runs" / "bench_nav"))
     ap.add_argument("--pictures", default="", help="folder for a picture per world (e.g. docs/images/navigation)")
+    ap.add_argument("--score-only", action="store_true", help="score the recordings already in --out, drive nothing")
     a = ap.parse_args()
     legs_n = 2 if a.quick else a.legs
     out = Path(a.out)
@@ -184,7 +188,7 @@ def main() -> None:
         legs = world.legs(legs_n, np.random.default_rng([a.seed, i]), a.lo, a.hi)
         print(f"{name}: k = {densities[name]:.2f}, legs {legs}", flush=True)
         rec = out / f"{name}.mcap"
-        wall, _ = drive(Path(a.launch), world_path(name), legs, rec, a.speed)
+        wall = math.nan if a.score_only else drive(Path(a.launch), world_path(name), legs, rec, a.speed)[0]
         picture = Path(a.pictures) / f"bench_{name}.png" if a.pictures else None
         got = score(name, world, rec, a.speed, picture)
         sim_s = sum(r["time_s"] for r in got)

@@ -30,3 +30,4 @@ plugins:
       exit_after_waypoints: "${exit_after_waypoints}"
       area: "${area}"
       timeout_s: "${timeout_s}"
+      wait_for_nodes: [planner, hazard_map]   # a lockstep simulator starts when the navigator joins

@@ -96,6 +96,9 @@ class Navigator(Plugin):
                               "could in one period is a jump (a loop closure): replan at once")
         status_hz: float = Field(2.0, gt=0, description="status messages per second of the run's clock, "
                                  "whatever the state")
+        wait_for_nodes: list[str] = Field(default_factory=list, description="nodes (the planner, the hazard map) "
+                                          "that must be up before the navigator joins the command schedule")
+        wait_for_nodes_s: float = Field(120.0, gt=0, description="how long to wait for them (wall time)")
         waypoints: list[Waypoint] = Field(default_factory=list, description="goals sent to itself one after "
                                           "another, each once the previous one ends (succeeded or failed)")
         exit_after_waypoints: bool = Field(False, description="exit once the last waypoint ends (a launch file "
@@ -139,10 +142,26 @@ class Navigator(Plugin):
         self.stops_after_end = 0
         self.exiting = False
         self._reset_goal_state()
+        self._wait_for_nodes()
         self.schedule = SampleSchedule(self, self.dt, self.on_due, commands=True, resend=self.resend)
         self.every(1.0 / p.status_hz, self.publish_status)
         self.log.info("navigator: %.2f m/s, |ω| <= %.2f rad/s, goal tolerance %.2f m, %d waypoint(s)",
                       p.controller.speed, p.controller.max_turn_rate, p.controller.goal_tolerance_m, len(self.waypoints))
+
+    def _wait_for_nodes(self) -> None:
+        """Join the command schedule only once the nodes it relies on are up: a simulator in
+        lockstep starts when the navigator announces, and its clock must not run while the planner
+        is still compiling its search (the navigator would take it for dead)."""
+        import time
+        deadline = time.monotonic() + self.params.wait_for_nodes_s
+        for name in self.params.wait_for_nodes:
+            key = f"{self.namespace}/@node/{name}"
+            while not any(r.ok is not None for r in self.session.liveliness().get(key, timeout=1.0)):
+                if time.monotonic() > deadline:
+                    self.log.warning("%s is not up after %.0f s: going on without waiting for it", name,
+                                     self.params.wait_for_nodes_s)
+                    break
+                time.sleep(0.1)
 
     def _reset_goal_state(self) -> None:
         self.plan_ok = False
