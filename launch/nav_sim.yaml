@@ -31,7 +31,7 @@ args:
   wait_for: [lidar, depth_camera, navigator]
   # Everything but the depth clouds (the cost map made from them is recorded) and the hazard map's
   # raw layers (5.8 MB a message: add hazard/layers to record them for plots).
-  record: [clock, ground_truth, joint_states, tf, tf_static, odom, cmd_vel, drive, scan, stereo/odom,
+  record: [clock, ground_truth, joint_states, imu, tf, tf_static, odom, cmd_vel, drive, scan, stereo/odom,
            collisions, costmap, plan, plan_result, plan_request, goal, nav/**, "slam/**", log]
 plugins:
   - name: sim
@@ -49,6 +49,7 @@ plugins:
       start_yaw: "${start_yaw}"
       encoder_ticks: 1024
       slip: {mean: 0.03, sigma: 0.01, correlation_m: 2.0, slope_gain: 0.3, turn_gain: 0.05, seed: 1}
+      imu: {enabled: true, seed: 1}   # a navigation-grade IMU at base_link (the odometry's heading)
   - name: tf
     plugin: tf
   - name: lidar
@@ -62,7 +63,9 @@ plugins:
     plugin: rover_controller
   - name: odometry
     plugin: wheel_odometry
-    params: {radius_scale: 1.015}   # the figure-eight's 1.5 % calibration error
+    # The figure-eight's 1.5 % calibration error; the heading from the gyro: turning on the spot
+    # scrubs the wheels, whose difference misses 5–10 % of every turn.
+    params: {radius_scale: 1.015, heading: gyro}
   - name: recorder
     plugin: recorder
     params: {output: "${out}", topics: "${record}"}

@@ -27,6 +27,13 @@ args:
   start_yaw: 0
 plugins:
   - name: slam
-    plugin: slam                  # LiDAR scan + odom → base_link on TF (the wheels)
-    params: {save_to: "${maps}"}
+    plugin: slam                  # LiDAR scan + odom → base_link on TF (the wheels and the gyro)
+    params:
+      save_to: "${maps}"
+      # The odometry's heading is the gyro's (nav_sim.yaml): a few hundredths of a degree over a
+      # run, where a 2D LiDAR at 0.29 m sees few rocks and a match among them wanders by degrees.
+      # So each match is refined towards the odometry, holding the heading hard and the distance
+      # (the wheels' slip and calibration, a few %) loosely; the search still corrects both.
+      slam: {local: {refine_towards: odometry, rotation_weight: 200, translation_weight: 5,
+                     prior_distance_weight: 1.0}}
     remap: {map: slam/map, map_binary: slam/map_binary, pose: slam/pose, path: slam/path}

@@ -6,7 +6,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from sojourn.core.message import Array, Message
-from sojourn.schemas.geometry import Pose, PoseStamped, Twist
+from sojourn.schemas.geometry import Pose, PoseStamped, Quaternion, Twist, Vector3
 from sojourn.schemas.std import Header
 
 
@@ -72,3 +72,20 @@ class Path(Message):
     __type_name__ = "sojourn/Path"
     header: Header = Field(default_factory=Header)
     poses: list[PoseStamped] = Field(default_factory=list)
+
+    @classmethod
+    def from_points(cls, header: Header, points, end_yaw: float | None = None) -> "Path":
+        """A path through (x, y) ``points``, each pose facing along the segment it starts (the
+        last along the segment it ends, or ``end_yaw``), every pose with ``header``."""
+        xy = np.asarray(points, dtype=float).reshape(-1, 2)
+        if len(xy) == 0:
+            return cls(header=header)
+        d = np.diff(xy, axis=0)
+        yaw = np.arctan2(d[:, 1], d[:, 0])
+        yaw = np.append(yaw, yaw[-1] if len(yaw) else 0.0)
+        if end_yaw is not None:
+            yaw[-1] = end_yaw
+        return cls(header=header, poses=[
+            PoseStamped(header=header, pose=Pose(position=Vector3(x=float(x), y=float(y)),
+                                                 orientation=Quaternion.from_yaw(float(a))))
+            for (x, y), a in zip(xy, yaw)])

@@ -1,4 +1,5 @@
-"""Sensor data: joint states, planar laser scans, point clouds, images and camera calibration."""
+"""Sensor data: joint states, inertial measurements, planar laser scans, point clouds, images and
+camera calibration."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from sojourn.core.message import Array, Message
+from sojourn.schemas.geometry import Quaternion, Vector3
 from sojourn.schemas.std import Header
 
 
@@ -30,6 +32,28 @@ class JointState(Message):
             if n not in (0, len(self.name)):
                 raise ValueError(f"{field} has {n} values for {len(self.name)} joint names")
         return self
+
+
+def _unknown3() -> np.ndarray:
+    m = np.zeros((3, 3))
+    m[0, 0] = -1.0   # sensor_msgs/Imu's convention: element 0 at -1 means "not provided"
+    return m
+
+
+class Imu(Message):
+    """An inertial measurement, as ROS's sensor_msgs/Imu: the angular velocity (rad/s) and the
+    linear acceleration (m/s², the specific force: gravity included, +g upwards at rest) in the
+    header's frame, and an optional orientation. A covariance is 3×3 (ROS flattens it into 9
+    numbers); one whose element [0, 0] is -1 says that quantity is not provided (REP-145)."""
+
+    __type_name__ = "sojourn/Imu"
+    header: Header = Field(default_factory=Header)
+    orientation: Quaternion = Field(default_factory=Quaternion)
+    orientation_covariance: Array("float64", 3, 3) = Field(default_factory=_unknown3)
+    angular_velocity: Vector3 = Field(default_factory=Vector3)
+    angular_velocity_covariance: Array("float64", 3, 3) = Field(default_factory=lambda: np.zeros((3, 3)))
+    linear_acceleration: Vector3 = Field(default_factory=Vector3)
+    linear_acceleration_covariance: Array("float64", 3, 3) = Field(default_factory=lambda: np.zeros((3, 3)))
 
 
 class LaserScan(Message):

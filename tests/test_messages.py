@@ -134,3 +134,13 @@ def test_scan_points_skip_invalid_returns():
     scan = m.LaserScan(angle_min=0, angle_max=np.pi / 2, angle_increment=np.pi / 2, range_min=0.1, range_max=5,
                        ranges=[1.0, np.nan])
     assert np.allclose(scan.points(), [[1.0, 0.0]])
+
+
+def test_path_from_points_faces_along_its_segments():
+    header = m.Header(stamp=5, frame_id="map")
+    path = m.Path.from_points(header, [(0, 0), (1, 0), (1, 2)], end_yaw=3.0)
+    assert [p.pose.position.x for p in path.poses] == [0, 1, 1] and path.header == header
+    assert np.allclose([p.pose.orientation.yaw() for p in path.poses], [0, np.pi / 2, 3.0])
+    assert m.Path.from_points(header, [(0, 0), (0, -1)]).poses[-1].pose.orientation.yaw() == pytest.approx(-np.pi / 2)
+    assert m.Path.from_points(header, []).poses == []
+    assert m.Path.from_points(header, [(2, 3)]).poses[0].pose.orientation.yaw() == 0.0

@@ -137,7 +137,7 @@ clock: sim          # the simulator ignores it: it is the source of sim time
 plugins:
   - name: sim
     plugin: sojourn.plugins.sim:Sim
-    params: {{real_time_factor: 2.0, publish_hz: 50, start_x: 5.0, start_y: 1.0}}
+    params: {{real_time_factor: 0.5, publish_hz: 50, start_x: 5.0, start_y: 1.0}}
 """
 
 
@@ -177,8 +177,9 @@ def test_sim_plugin_drives_on_the_bus_and_publishes_clock_ground_truth_joints_an
         wall_b, sim_b = time.monotonic(), clocks.items[-1].clock
         stamps = [c.clock for c in clocks.items]
         assert len(stamps) > 10 and all(b > a for a, b in zip(stamps, stamps[1:]))
-        # real_time_factor 2: sim time runs at twice the wall clock.
-        assert (sim_b - sim_a) / 1e9 / (wall_b - wall_a) == pytest.approx(2.0, rel=0.25)
+        # real_time_factor 0.5: sim time runs at half the wall clock (slower than real time, which
+        # any machine can keep: the pacing is what is checked, not the machine's speed).
+        assert (sim_b - sim_a) / 1e9 / (wall_b - wall_a) == pytest.approx(0.5, rel=0.25)
         js = joints.items[-1]
         assert js.name == list(WHEEL_JOINTS + STEER_JOINTS) and js.header.stamp > 0
         assert np.allclose(js.velocity[:6], 2.0, atol=0.05)

@@ -256,3 +256,23 @@ def test_slam_plugin_maps_live_and_publishes_pose_path_and_map_to_odom(tmp_path,
     occ, res, _ = read_map(saved / "map.yaml")
     assert res == 0.05 and (occ == 100).any() and (saved / "map.png").exists()
     assert len(np.loadtxt(saved / "trajectory.tum")) >= 10
+
+
+def test_refining_towards_an_exact_heading_keeps_it_where_matches_are_poor():
+    """Sparse, noisy returns (a rock field seen by a 2D LiDAR, not a corridor) with an odometry whose
+    heading is exact (a gyro's) but whose distance is 2 % long: refined towards the search's pose the
+    heading wanders with each poor match; refined towards the odometry it keeps the gyro's."""
+    def sparse(i, ranges, odom):
+        keep = np.zeros_like(ranges, dtype=bool)
+        keep[::24] = True
+        return np.where(keep, ranges + np.random.default_rng(i).normal(0, 0.08, len(ranges)), np.inf), odom
+
+    def heading_error(refine_towards):
+        config = SlamConfig.model_validate({"local": {"refine_towards": refine_towards, "rotation_weight": 200},
+                                            "loop_closure": {"threshold": 1.0}})
+        slam, *_, truth = drive(config, n=200, heading_bias=0.0, corrupt=sparse)
+        poses = slam.trajectory()[1]
+        return np.degrees(np.abs([between(t, p)[2] for t, p in zip(truth, poses)])).mean()
+
+    by_search, by_odometry = heading_error("search"), heading_error("odometry")
+    assert by_odometry < 0.2 and by_odometry < 0.5 * by_search, (by_odometry, by_search)

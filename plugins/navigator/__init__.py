@@ -27,6 +27,7 @@ The status goes out on ``nav/status`` (NavStatus) at every change and at ``statu
 from __future__ import annotations
 
 import math
+import time
 from typing import Literal
 
 import numpy as np
@@ -152,7 +153,6 @@ class Navigator(Plugin):
         """Join the command schedule only once the nodes it relies on are up: a simulator in
         lockstep starts when the navigator announces, and its clock must not run while the planner
         is still compiling its search (the navigator would take it for dead)."""
-        import time
         deadline = time.monotonic() + self.params.wait_for_nodes_s
         for name in self.params.wait_for_nodes:
             key = f"{self.namespace}/@node/{name}"

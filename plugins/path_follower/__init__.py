@@ -24,7 +24,7 @@ from sojourn.core.lockstep import SampleSchedule
 from sojourn.core.plugin import Input, Output, Plugin
 from sojourn.plugins.path_follower.pursuit import Command, Track, pursue
 from sojourn.plugins.path_follower.track import FIGURE8, load_track
-from sojourn.schemas import Header, Odometry, Path, Pose, PoseStamped, Quaternion, Twist, TwistStamped, Vector3
+from sojourn.schemas import Header, Odometry, Path, Twist, TwistStamped, Vector3
 
 __all__ = ["Command", "PathFollower", "Track", "load_track", "pursue"]
 
@@ -131,14 +131,4 @@ class PathFollower(Plugin):
             self.publish("cmd_vel", self.last_cmd)
 
     def publish_path(self) -> None:
-        stamp = self.now()
-        header = Header(stamp=stamp, frame_id=self.frame)
-        pts = self.track.points
-        poses = []
-        for i, (x, y) in enumerate(pts):
-            j = min(i + 1, len(pts) - 1)
-            k = j - 1 if j == i else i
-            yaw = math.atan2(pts[j][1] - pts[k][1], pts[j][0] - pts[k][0])
-            poses.append(PoseStamped(header=header, pose=Pose(position=Vector3(x=float(x), y=float(y)),
-                                                              orientation=Quaternion.from_yaw(yaw))))
-        self.publish("path", Path(header=header, poses=poses))
+        self.publish("path", Path.from_points(Header(stamp=self.now(), frame_id=self.frame), self.track.points))

@@ -29,7 +29,7 @@ from sojourn.plugins.navigation.costmap import INSCRIBED, MAX_TRAVERSABLE, UNKNO
 from sojourn.plugins.navigation.pose import EstimatedPose
 from sojourn.plugins.planner.search import astar
 from sojourn.plugins.planner import smooth as smoothing
-from sojourn.schemas import Header, OccupancyGrid, Path, Pose, PoseStamped, Quaternion, Vector3
+from sojourn.schemas import Header, OccupancyGrid, Path
 
 __all__ = ["Planner", "PlanGrid", "plan_path"]
 
@@ -181,14 +181,7 @@ class Planner(Plugin):
             self.plan_xy = None
             return self._result(header, req, False, reason, trigger, planning_ms=ms)
         self.plan_xy = path
-        poses = []
-        for i, (x, y) in enumerate(path):
-            j = min(i + 1, len(path) - 1)
-            yaw = goal_yaw if i == len(path) - 1 else math.atan2(path[j][1] - path[j - 1 if j == i else i][1],
-                                                                 path[j][0] - path[j - 1 if j == i else i][0])
-            poses.append(PoseStamped(header=header, pose=Pose(position=Vector3(x=float(x), y=float(y)),
-                                                              orientation=Quaternion.from_yaw(yaw))))
-        plan = Path(header=header, poses=poses)
+        plan = Path.from_points(header, path, end_yaw=goal_yaw)
         self.publish("plan", plan)
         length = float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) > 1 else 0.0
         offset = float(math.hypot(path[-1][0] - g.x, path[-1][1] - g.y))

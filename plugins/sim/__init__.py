@@ -36,6 +36,10 @@ waits for the drive command stamped with that time (the controller stamps a Driv
 cmd_vel's stamp) and applies it from that time on. A closed-loop drive is then the same in every
 run, however slow the machine.
 
+IMU (``imu: {enabled: true}``, :mod:`sojourn.plugins.sim.imu`): an Imu message on ``imu`` with
+each joint state, at base_link — the mean angular velocity and specific force over the interval
+since the last, with a navigation-grade gyro's noise and bias (seeded). Off by default.
+
 Collisions (``collisions``, :class:`~sojourn.plugins.sim.contacts.Collision`): a message when a
 (rover link, obstacle) contact begins and, while it lasts, at most every ``collision_period_s`` of
 sim time, stamped in sim time, in the world frame. Kind ``body``: a link other than a wheel touches
@@ -62,11 +66,12 @@ from pydantic import BaseModel, Field
 
 from sojourn.core import codec
 from sojourn.core.plugin import Input, Output, Plugin
-from sojourn.core.transforms import RigidTransform
+from sojourn.core.transforms import RigidTransform, matrix_from_quat
 from sojourn.plugins.sim.contacts import BODY, Collision
 from sojourn.plugins.sim.encoders import Encoders, SlipModel
+from sojourn.plugins.sim.imu import Imu, ImuModel
 from sojourn.plugins.sojourner import DriveCommand
-from sojourn.schemas import Clock, Header, JointState, Odometry, Pose, Quaternion, Twist, Vector3
+from sojourn.schemas import Clock, Header, Imu as ImuSample, JointState, Odometry, Pose, Quaternion, Twist, Vector3
 from sojourn.schemas.nav import PoseWithCovariance, TwistWithCovariance
 
 if TYPE_CHECKING:
@@ -112,6 +117,7 @@ class Sim(Plugin):
                                                                "ground; default: the world's, else 1")
         encoder_ticks: int = Field(0, ge=0, description="wheel encoder ticks per revolution; 0: exact angles")
         slip: SlipModel = Field(default_factory=SlipModel, description="wheel slip on soil, seen by the encoders")
+        imu: ImuModel = Field(default_factory=ImuModel, description="the IMU at base_link (off by default)")
         publish_hz: float = Field(50.0, gt=0, description="ground truth, joint states and TF per sim second")
         clock_hz: float = Field(100.0, gt=0, description="Clock messages per sim second")
         start_x: float = Field(0.0, description="base_link's start position in the world, m")
@@ -140,7 +146,7 @@ class Sim(Plugin):
 
     inputs = {"drive": Input(DriveCommand, queue=1)}   # only the newest command matters
     outputs = {"clock": Output(Clock), "ground_truth": Output(Odometry), "joint_states": Output(JointState),
-               "collisions": Output(Collision)}
+               "collisions": Output(Collision), "imu": Output(ImuSample)}
 
     def on_start(self) -> None:
         p = self.params
@@ -153,6 +159,7 @@ class Sim(Plugin):
         self.clock_every = max(1, round(1.0 / (p.clock_hz * p.step_s)))
         if p.publish_link_tf:
             self.send_transforms(self._link_transforms(static=True, stamp=0), static=True)
+        self.imu = Imu(p.imu, np.asarray(self.physics.world.getGravity())) if p.imu.enabled else None
         self._command: tuple[np.ndarray, np.ndarray] | None = None
         self._error: BaseException | None = None
         self.body_collisions = 0
@@ -321,10 +328,24 @@ class Sim(Plugin):
         self.publish("joint_states", JointState(header=Header(stamp=stamp, frame_id=p.base_frame), name=names,
                                                 position=position, velocity=velocity))
         base = RigidTransform(gt.position, gt.quaternion)
+        if self.imu is not None:
+            R = matrix_from_quat(gt.quaternion)
+            self.publish_imu(stamp, R, R @ gt.linear)
         transforms = [to_msg(p.world_frame, p.truth_frame, stamp, base)]
         if p.publish_link_tf:
             transforms += self._link_transforms(static=False, stamp=stamp)
         self.send_transforms(transforms)
+
+    def publish_imu(self, stamp: int, rotation: np.ndarray, velocity_world: np.ndarray) -> None:
+        sample = self.imu.sample(stamp / 1e9, rotation, velocity_world)
+        if sample is None:
+            return
+        (wx, wy, wz), (ax, ay, az), dt = sample
+        gyro_cov, accel_cov = self.imu.covariances(dt)
+        self.publish("imu", ImuSample(header=Header(stamp=stamp, frame_id=self.params.imu.frame),
+                                      angular_velocity=Vector3(x=wx, y=wy, z=wz), angular_velocity_covariance=gyro_cov,
+                                      linear_acceleration=Vector3(x=ax, y=ay, z=az),
+                                      linear_acceleration_covariance=accel_cov))
 
     # -- the rover's links ------------------------------------------------------------------
     def _link_transforms(self, static: bool, stamp: int) -> list:

@@ -20,6 +20,7 @@ Poses are (x, y, θ) numpy arrays in the grid's frame; points are N×2 in the sc
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -97,6 +98,10 @@ class LocalMatchConfig(Settings):
     translation_weight: float = Field(2.0, ge=0, description="refinement: pull towards the prior per m "
                                       "(relative to the scan's mean residual)")
     rotation_weight: float = Field(2.0, ge=0, description="refinement: pull towards the prior per rad")
+    refine_towards: Literal["search", "odometry"] = Field(
+        "search", description="what the refinement's weights pull towards: the correlative search's pose (the "
+        "odometry then counts only through the search's penalty), or the odometry's prediction (Cartographer's "
+        "way with an IMU: an odometry whose heading comes from a gyro is better than a match in a sparse field)")
     iterations: int = Field(10, ge=1, description="Gauss–Newton iterations at most")
     min_sigma_xy: float = Field(0.02, gt=0, description="floor of the match's σ in x and y, m")
     min_sigma_theta: float = Field(math.radians(0.5), gt=0, description="floor of the match's σ in θ, rad")

@@ -143,9 +143,10 @@ class Slam2D:
         start, _ = (correlative_search(field, spread_subsample(hits, c.local.search_points), prior, c.local,
                                        scale=3.0 if gap else 1.0)
                     if c.local.linear_window > 0 else (prior, 0.0))
-        # The refinement is pulled towards the search's result, not the odometry: the search has
-        # weighed the odometry already (as Cartographer does after its online correlative search).
-        pose, cov = refine(field, hits, start, start, c.local)
+        # By default the refinement is pulled towards the search's result, not the odometry: the
+        # search has weighed the odometry already (as Cartographer does after its online
+        # correlative search). An odometry better than the matches (a gyro's heading) is the pull.
+        pose, cov = refine(field, hits, start, prior if c.local.refine_towards == "odometry" else start, c.local)
         score = field.score(transform(pose, hits))
         if score < c.min_local_score:
             return prior, None, score

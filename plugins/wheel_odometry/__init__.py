@@ -1,22 +1,35 @@
-"""Wheel odometry of the Sojourner-like rover: dead reckoning on its fixed middle wheels."""
+"""Wheel odometry of the Sojourner-like rover: dead reckoning on its fixed middle wheels, with the
+heading from the wheels (the thesis's §3.1) or from a gyro (``heading: gyro``, :mod:`.gyro`).
+
+With ``heading: gyro`` each joint state waits until the IMU's samples cover its stamp (both come
+from the simulator at the same instants, so that is at most a sample's delay), then moves the
+estimate by the wheels' distance and the gyro's heading change; a joint state in which no wheel
+moved is a zero-rate update (no heading change) and teaches the gyro its bias. If the IMU falls
+``gyro_wait`` samples behind, or never starts, the wheels' heading is used and that is said once.
+"""
 
 from __future__ import annotations
 
 import math
+from collections import deque
+from typing import Literal
 
+import numpy as np
 from pydantic import BaseModel, Field
 
 from sojourn.core.plugin import Input, Output, Plugin
 from sojourn.core.tf import to_msg
 from sojourn.core.transforms import RigidTransform
 from sojourn.plugins.sojourner import RoverGeometry
+from sojourn.plugins.wheel_odometry.gyro import GyroConfig, GyroHeading
 from sojourn.plugins.wheel_odometry.odometry import DeadReckoning, NoiseModel, Update
-from sojourn.schemas import Header, JointState, Odometry, Pose, Quaternion, Twist, Vector3
+from sojourn.schemas import Header, Imu, JointState, Odometry, Pose, Quaternion, Twist, Vector3
 from sojourn.schemas.nav import PoseWithCovariance, TwistWithCovariance
 
-__all__ = ["DeadReckoning", "NoiseModel", "Update", "WheelOdometry"]
+__all__ = ["DeadReckoning", "GyroConfig", "GyroHeading", "NoiseModel", "Update", "WheelOdometry"]
 
 _N = NoiseModel()
+_STILL_RAD_S = 1e-4   # every joint slower than this: the rover stands still (a wheel moves < 7 µm/s)
 
 
 class WheelOdometry(Plugin):
@@ -35,9 +48,14 @@ class WheelOdometry(Plugin):
         odom_frame: str = "odom"
         base_frame: str = "base_link"
         publish_tf: bool = Field(True, description="also broadcast odom → base_link")
+        heading: Literal["wheels", "gyro"] = Field("wheels", description="what turns the estimate: the wheels' "
+                                                   "difference (the thesis's), or the gyro on `imu`")
+        gyro: GyroConfig = Field(default_factory=GyroConfig, description="heading: gyro — the gyro's noise")
+        gyro_wait: int = Field(25, ge=1, description="heading: gyro — joint states held for the IMU at most; "
+                                                     "beyond, the oldest is taken with the wheels' heading")
 
     # Every sample moves the estimate, so none may be dropped while the handler is busy.
-    inputs = {"joint_states": Input(JointState, queue=100)}
+    inputs = {"joint_states": Input(JointState, queue=100), "imu": Input(Imu, queue=100)}
     outputs = {"odom": Output(Odometry)}
 
     def on_start(self) -> None:
@@ -46,6 +64,9 @@ class WheelOdometry(Plugin):
         self.odometry = DeadReckoning(p.geometry, p.radius_scale, noise)
         self.twist_cov = self.odometry.twist_covariance()
         self.warned = False
+        self.gyro = GyroHeading(p.gyro) if p.heading == "gyro" else None
+        self.pending: deque[tuple[int, tuple[float, float], bool]] = deque()   # joint states awaiting the IMU
+        self.gyro_late = False
 
     def on_joint_states(self, msg: JointState) -> None:
         p = self.params
@@ -57,7 +78,41 @@ class WheelOdometry(Plugin):
                                  p.left_joint, p.right_joint)
             return
         stamp = msg.header.stamp or self.now()   # 0 is an unset stamp
-        result = self.odometry.update(*angles, stamp)
+        if self.gyro is None:
+            self.integrate(stamp, angles)
+            return
+        still = len(msg.velocity) > 0 and bool(np.all(np.abs(msg.velocity) < _STILL_RAD_S))
+        self.pending.append((stamp, angles, still))
+        self.drain()
+
+    def on_imu(self, msg: Imu) -> None:
+        if self.gyro is None:
+            return
+        w, a = msg.angular_velocity, msg.linear_acceleration
+        if not self.gyro.add(msg.header.stamp, (w.x, w.y, w.z), (a.x, a.y, a.z)):
+            return
+        self.drain()
+
+    def drain(self) -> None:
+        """Integrate the joint states the IMU now covers; past ``gyro_wait`` waiting, the oldest on the wheels."""
+        latest = self.gyro.latest
+        while self.pending and ((latest is not None and self.pending[0][0] <= latest)
+                                or len(self.pending) > self.params.gyro_wait):
+            stamp, angles, still = self.pending.popleft()
+            last = self.odometry.stamp
+            change = None
+            if last is not None and last < stamp and self.gyro.covers(last, stamp):
+                if still:
+                    self.gyro.still(last, stamp)
+                change = (0.0, 0.0) if still else self.gyro.change(last, stamp)
+            elif last is not None and last < stamp and not self.gyro_late:
+                self.gyro_late = True
+                self.log.warning("no IMU samples cover the joint states at t=%.3f s: the heading comes from the "
+                                 "wheels until they do (said once)", stamp / 1e9)
+            self.integrate(stamp, angles, change)
+
+    def integrate(self, stamp: int, angles: tuple[float, float], heading_change=None) -> None:
+        result = self.odometry.update(*angles, stamp, heading_change)
         if result is Update.STALE:
             return
         if result is Update.RESET:

@@ -109,7 +109,10 @@ class DeadReckoning:
         self.stamp: int | None = None
         self._angles: tuple[float, float] | None = None
 
-    def update(self, left_rad: float, right_rad: float, stamp_ns: int) -> Update:
+    def update(self, left_rad: float, right_rad: float, stamp_ns: int,
+               heading_change: tuple[float, float] | None = None) -> Update:
+        """One sample of the cumulative wheel angles. ``heading_change``: (Δψ, its variance) since
+        the previous sample from another sensor (a gyro), used instead of the wheels' difference."""
         if not (math.isfinite(left_rad) and math.isfinite(right_rad)):
             raise ValueError(f"wheel angles must be finite, got {left_rad!r}, {right_rad!r}")
         result = Update.INIT
@@ -128,15 +131,21 @@ class DeadReckoning:
         d_right = (right_rad - self._angles[1]) * self.radius
         self.stamp, self._angles = stamp_ns, (left_rad, right_rad)
         dd, dpsi = (d_left + d_right) / 2, (d_right - d_left) / self.geometry.l3   # (3.1), (3.7)
-        self.step(dd, dpsi)
+        dpsi_var = None
+        if heading_change is not None:
+            dpsi, dpsi_var = heading_change
+        self.step(dd, dpsi, dpsi_var)
         self.v, self.omega = dd / dt, dpsi / dt                                      # (3.11), (3.12)
         return Update.MOVED
 
-    def step(self, dd: float, dpsi: float) -> None:
-        """Drive one arc of length ``dd`` (m) turning ``dpsi`` (rad, positive left)."""
+    def step(self, dd: float, dpsi: float, dpsi_var: float | None = None) -> None:
+        """Drive one arc of length ``dd`` (m) turning ``dpsi`` (rad, positive left); ``dpsi_var``
+        replaces the wheels' slip model for the heading's variance (a gyro's)."""
         (self.x, self.y, yaw), F, G = arc(self.x, self.y, self.yaw, dd, dpsi)
         n = self.noise
-        Q = np.diag([n.distance_sigma**2 * abs(dd), n.turn_sigma**2 * abs(dpsi) + n.drift_sigma**2 * abs(dd)])
+        if dpsi_var is None:
+            dpsi_var = n.turn_sigma**2 * abs(dpsi) + n.drift_sigma**2 * abs(dd)
+        Q = np.diag([n.distance_sigma**2 * abs(dd), dpsi_var])
         self.cov = F @ self.cov @ F.T + G @ Q @ G.T
         self.yaw = math.remainder(yaw, math.tau)   # kept in [−π, π]
         self.distance += abs(dd)

@@ -1,0 +1,133 @@
+"""Heading from a gyro: the IMU's angular rates integrated about the local vertical, for the wheel
+odometry to use instead of the wheels' difference.
+
+Why: a six-wheel rover turning on the spot scrubs its wheels, so the middle wheels' difference
+misses part of every turn (8° of a 123° turn on flat ground here, before any slip) and the heading
+error then grows the position error with every metre driven. Rovers have long taken the heading
+from a gyro and the distance from the wheels (Sojourner's rate gyro, MER's IMU: Matthies et al. 1995;
+Maimone et al. 2007).
+
+* Vertical: the accelerometer's specific force, low-passed (``up_time_constant_s``), gives the
+  up direction in the body frame; the heading rate is ω · up, so a turn on a slope counts as the
+  turn in the horizontal plane that a planar odometry integrates.
+* Bias: learnt while the rover stands still (the caller says when: its wheels did not move), as
+  the posterior mean of the rate under a prior N(0, bias_sigma²) — a short stop barely moves it, a
+  long one measures it to noise_density / √T. While still, the odometry's heading does not change
+  at all (a zero-rate update), so parking adds no drift.
+* Samples are mean rates over the interval since the previous sample (what a strapdown IMU's delta
+  angles give, and what the simulator publishes); the cumulative heading is kept per sample stamp
+  and interpolated linearly at the joint states' stamps.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+_DEG_PER_H = math.pi / 180 / 3600
+
+
+class GyroConfig(BaseModel):
+    """What the odometry knows of its gyro (its data sheet), and how it uses it."""
+
+    model_config = ConfigDict(extra="forbid")
+    noise_density: float = Field(0.07 * math.pi / 180 / 60, ge=0,
+                                 description="angle random walk, rad/√s: the heading's variance per second")
+    bias_sigma: float = Field(1.0 * _DEG_PER_H, ge=0, description="σ of the unknown turn-on bias, rad/s")
+    bias_window_s: float = Field(600.0, gt=0, description="still time the bias estimate remembers (the bias "
+                                                          "wanders), s")
+    up_time_constant_s: float = Field(1.0, gt=0, description="low-pass of the accelerometer for the vertical, s")
+    history_s: float = Field(5.0, gt=0, description="IMU samples kept for interpolation, s")
+
+
+class GyroHeading:
+    """Integrates IMU samples (:meth:`add`) into a heading about the vertical; :meth:`change`
+    gives the heading turned between two stamps once the samples cover them."""
+
+    def __init__(self, config: GyroConfig | None = None):
+        self.config = config or GyroConfig()
+        self.up = np.array([0.0, 0.0, 1.0])
+        self.bias = np.zeros(3)
+        self._still_sum = np.zeros(3)     # raw rate integrated over the still intervals, rad
+        self._still_s = 0.0
+        # (stamp ns, heading rad, raw rate integral (3,) rad): cumulative since the first sample
+        self._history: deque[tuple[int, float, np.ndarray]] = deque()
+
+    @property
+    def latest(self) -> int | None:
+        return self._history[-1][0] if self._history else None
+
+    def add(self, stamp_ns: int, rate: np.ndarray, force: np.ndarray) -> bool:
+        """One sample: the mean rate (rad/s) and specific force (m/s²) over the interval ending at
+        ``stamp_ns``. False (ignored) at the last sample's stamp or when not finite; a stamp before
+        the last restarts the integration (the bias is kept)."""
+        rate, force = np.asarray(rate, dtype=float), np.asarray(force, dtype=float)
+        if not (np.all(np.isfinite(rate)) and np.all(np.isfinite(force))):
+            return False
+        if self._history and stamp_ns < self._history[-1][0]:
+            self._history.clear()          # time went backwards (a restarted sim or log): start again
+        if not self._history:
+            self._history.append((stamp_ns, 0.0, np.zeros(3)))
+            self._set_up(force, 1.0)
+            return True
+        t0, heading, raw = self._history[-1]
+        if stamp_ns == t0:
+            return False
+        dt = (stamp_ns - t0) / 1e9
+        self._set_up(force, min(1.0, dt / self.config.up_time_constant_s))
+        heading += float((rate - self.bias) @ self.up) * dt
+        self._history.append((stamp_ns, heading, raw + rate * dt))
+        while self._history and self._history[0][0] < stamp_ns - self.config.history_s * 1e9:
+            self._history.popleft()
+        return True
+
+    def _set_up(self, force: np.ndarray, weight: float) -> None:
+        n = np.linalg.norm(force)
+        if n > 0:
+            up = (1 - weight) * self.up + weight * force / n
+            self.up = up / np.linalg.norm(up)
+
+    def covers(self, t0_ns: int, t1_ns: int) -> bool:
+        return bool(self._history) and self._history[0][0] <= t0_ns and t1_ns <= self._history[-1][0]
+
+    def _at(self, stamp_ns: int) -> tuple[float, np.ndarray]:
+        stamps = [h[0] for h in self._history]
+        i = int(np.searchsorted(stamps, stamp_ns))
+        if i < len(stamps) and stamps[i] == stamp_ns:
+            return self._history[i][1], self._history[i][2]
+        (ta, ha, ra), (tb, hb, rb) = self._history[i - 1], self._history[i]
+        f = (stamp_ns - ta) / (tb - ta)
+        return ha + f * (hb - ha), ra + f * (rb - ra)
+
+    def change(self, t0_ns: int, t1_ns: int) -> tuple[float, float]:
+        """The heading turned from ``t0_ns`` to ``t1_ns`` (rad, positive left) and its variance;
+        call only where :meth:`covers`."""
+        (h0, _), (h1, _) = self._at(t0_ns), self._at(t1_ns)
+        dt = (t1_ns - t0_ns) / 1e9
+        var = self.config.noise_density**2 * dt + (self.bias_uncertainty() * dt) ** 2
+        return h1 - h0, var
+
+    def still(self, t0_ns: int, t1_ns: int) -> None:
+        """The rover stood still from ``t0_ns`` to ``t1_ns``: the mean rate there is the bias
+        (plus noise); fold it into the estimate. Call only where :meth:`covers`."""
+        (_, r0), (_, r1) = self._at(t0_ns), self._at(t1_ns)
+        dt = (t1_ns - t0_ns) / 1e9
+        keep = max(0.0, 1.0 - dt / self.config.bias_window_s)   # forget slowly: the bias wanders
+        self._still_sum = self._still_sum * keep + (r1 - r0)
+        self._still_s = self._still_s * keep + dt
+        c = self.config
+        if c.bias_sigma == 0:
+            return
+        noise_var = c.noise_density**2 / self._still_s          # of the mean rate over the still time
+        self.bias = self._still_sum / self._still_s * (c.bias_sigma**2 / (c.bias_sigma**2 + noise_var))
+
+    def bias_uncertainty(self) -> float:
+        """σ of the bias after what the still intervals told, rad/s."""
+        c = self.config
+        if self._still_s <= 0 or c.noise_density == 0:
+            return c.bias_sigma if self._still_s <= 0 else 0.0
+        noise_var = c.noise_density**2 / self._still_s
+        return math.sqrt(c.bias_sigma**2 * noise_var / (c.bias_sigma**2 + noise_var))

@@ -1,0 +1,176 @@
+"""The IMU and the gyro-aided odometry: the simulator's IMU against DART's own motion, the gyro's
+heading about the vertical and its bias learnt while still, and the odometry plugin as a real
+process taking its heading from the gyro instead of scrubbing wheels."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from conftest import Collector, launched, wait_for
+from sojourn.core import codec
+from sojourn.core.transforms import matrix_from_quat
+from sojourn.plugins.sojourner import STEER_JOINTS, WHEEL_JOINTS, RoverGeometry
+from sojourn.plugins.wheel_odometry.gyro import GyroConfig, GyroHeading
+from sojourn.schemas import Header, Imu, JointState, Odometry, Vector3
+
+S = 1_000_000_000
+GEO = RoverGeometry()
+
+
+# --- the simulator's IMU on DART --------------------------------------------------------------
+
+def test_sim_imu_integrates_to_the_true_turn_where_the_wheels_fall_short():
+    from sojourn.plugins.rover_controller.kinematics import wheel_commands
+    from sojourn.plugins.sim import Sim
+    from sojourn.plugins.sim import make_physics
+    from sojourn.plugins.sim.imu import Imu as ImuModelRunner, ImuModel
+
+    physics = make_physics(Sim.Params(step_s=0.002))
+    imu = ImuModelRunner(ImuModel(enabled=True, seed=3), np.asarray(physics.world.getGravity()))
+    turned, forces, left_right = 0.0, [], []
+
+    def run(v: float, w: float, seconds: float) -> None:
+        nonlocal turned
+        physics.command(*wheel_commands(v, w, GEO)[:2])
+        for _ in range(round(seconds * 50)):
+            physics.run(0.02)
+            gt = physics.ground_truth()
+            R = matrix_from_quat(gt.quaternion)
+            sample = imu.sample(gt.time_s, R, R @ gt.linear)
+            if sample is not None:
+                rate, force, dt = sample
+                turned += rate[2] * dt
+                forces.append(force)
+            names, position, _ = physics.joint_states()
+            left_right.append((position[names.index("wheel_middle_left")], position[names.index("wheel_middle_right")]))
+
+    run(0, 0, 1.0)
+    yaw0, turned, wheels0 = physics.ground_truth().yaw, 0.0, left_right[-1]
+    assert np.allclose(np.mean(forces[-25:], axis=0), [0, 0, 3.71], atol=0.01)   # at rest: +g up, Mars
+    run(0, 0.5, 4.0)
+    run(0, 0, 1.0)
+    true_turn = math.remainder(physics.ground_truth().yaw - yaw0, math.tau)
+    (l0, r0), (l1, r1) = wheels0, left_right[-1]
+    wheel_turn = ((r1 - r0) - (l1 - l0)) * GEO.wheel_radius / GEO.l3
+    assert true_turn > 1.5                                           # a real turn on the spot
+    assert abs(turned - true_turn) < math.radians(0.05)              # the gyro: its noise only
+    assert true_turn - wheel_turn > math.radians(3)                  # the wheels scrub and miss part
+
+
+def test_sim_imu_noise_is_seeded():
+    from sojourn.plugins.sim.imu import Imu as ImuModelRunner, ImuModel
+
+    def samples(seed):
+        imu = ImuModelRunner(ImuModel(enabled=True, seed=seed), np.array([0, 0, -3.71]))
+        return [imu.sample(t * 0.02, np.eye(3), np.zeros(3)) for t in range(5)][1:]
+    a, b, c = samples(1), samples(1), samples(2)
+    assert all(np.array_equal(x[0], y[0]) for x, y in zip(a, b))
+    assert not np.array_equal(a[0][0], c[0][0])
+
+
+# --- the gyro's heading -----------------------------------------------------------------------
+
+def feed(gyro: GyroHeading, t0: int, seconds: float, rate, force=(0, 0, 3.71), hz: int = 50) -> int:
+    n = round(seconds * hz)
+    for i in range(1, n + 1):
+        assert gyro.add(t0 + i * S // hz, rate, force)
+    return t0 + n * S // hz
+
+
+def test_gyro_learns_its_bias_while_still_and_then_turns_true():
+    bias = np.array([1e-4, -2e-4, 3e-4])
+    gyro = GyroHeading(GyroConfig(noise_density=1e-5, bias_sigma=1e-3))
+    assert gyro.add(0, bias, (0, 0, 3.71))
+    t = 0
+    for _ in range(60):                              # a minute parked, told a second at a time
+        t_next = feed(gyro, t, 1, bias)
+        assert gyro.covers(t, t_next) and not gyro.covers(t, t_next + 1)
+        gyro.still(t, t_next)
+        t = t_next
+    assert not gyro.covers(0, t)                     # the history keeps the last 5 s
+    assert np.allclose(gyro.bias, bias, rtol=1e-3) and gyro.bias_uncertainty() < 2e-6
+    t1 = feed(gyro, t, 4, bias + [0, 0, 0.5])        # a turn at 0.5 rad/s for 4 s
+    change, var = gyro.change(t, t1)
+    assert abs(change - 2.0) < 1e-6 and 0 < var < 1e-8
+    half, _ = gyro.change(t, t + 2 * S + S // 100)   # between two samples: interpolated
+    assert abs(half - 0.5 * 2.01) < 1e-6
+
+
+def test_gyro_heading_is_about_the_vertical_on_a_slope():
+    tilt = math.radians(20)                          # nose up on a 20° slope
+    up = np.array([-math.sin(tilt), 0, math.cos(tilt)])
+    gyro = GyroHeading(GyroConfig(bias_sigma=0))
+    gyro.add(0, (0, 0, 0), 3.71 * up)
+    t = feed(gyro, 0, 5, (0, 0, 0), 3.71 * up)       # the vertical settles (1 s time constant)
+    t1 = feed(gyro, t, 2, 0.4 * up, 3.71 * up)       # turning about the world's vertical
+    change, _ = gyro.change(t, t1)
+    assert abs(change - 0.8) < 1e-3                  # the body-z rate alone would say 0.8 · cos 20° = 0.75
+
+
+def test_gyro_refuses_bad_samples():
+    gyro = GyroHeading()
+    assert gyro.add(S, (0, 0, 0), (0, 0, 3.71))
+    assert not gyro.add(S, (0, 0, 1), (0, 0, 3.71))             # the same stamp again
+    assert not gyro.add(2 * S, (0, math.nan, 0), (0, 0, 3.71))  # not finite
+    assert gyro.latest == S
+    assert gyro.add(S // 2, (0, 0, 0), (0, 0, 3.71))            # time went backwards: a restart
+    assert gyro.latest == S // 2 and not gyro.covers(S // 4, S // 2)
+    assert gyro.add(S, (0, 0, 1), (0, 0, 3.71)) and gyro.change(S // 2, S)[0] == pytest.approx(0.5)
+
+
+# --- the plugin as a process ------------------------------------------------------------------
+
+LAUNCH = """
+sigint_timeout_s: 3
+plugins:
+  - name: odometry
+    plugin: sojourn.plugins.wheel_odometry:WheelOdometry
+    params: {{heading: gyro, gyro_wait: 10}}
+"""
+
+
+def joint_state(stamp: int, left: float, right: float, moving: bool) -> JointState:
+    names = [*WHEEL_JOINTS, *STEER_JOINTS]
+    q, v = np.zeros(len(names)), np.full(len(names), 1.0 if moving else 0.0)
+    q[names.index("wheel_middle_left")], q[names.index("wheel_middle_right")] = left, right
+    return JointState(header=Header(stamp=stamp, frame_id="base_link"), name=names, position=q, velocity=v)
+
+
+def imu(stamp: int, wz: float) -> Imu:
+    return Imu(header=Header(stamp=stamp, frame_id="base_link"), angular_velocity=Vector3(z=wz),
+               linear_acceleration=Vector3(z=3.71))
+
+
+@pytest.mark.parametrize("with_imu", [True, False])
+def test_odometry_plugin_takes_its_heading_from_the_gyro(tmp_path, namespace, port, with_imu):
+    """A turn on the spot of π/2 in 2 s whose wheels show only 80 % of it (scrubbing): with the
+    IMU the estimate turns π/2; its samples arrive after the joint states they cover, which wait.
+    Without an IMU the joint states go through on the wheels' heading after gyro_wait, said once."""
+    with launched(tmp_path, namespace, port, LAUNCH.format(), "odometry") as run:
+        session = run.session
+        odom = Collector(session, f"{namespace}/odom", Odometry)
+        t0, hz, rate = 100 * S, 50, math.pi / 4
+        wheel = 0.8 * (math.pi / 2) * GEO.l3 / 2 / GEO.wheel_radius    # each middle wheel's full angle
+        stamps = [t0 + i * S // hz for i in range(2 * hz + 11)]          # 2 s turning, then 0.2 s still
+        for i, t in enumerate(stamps):
+            f = min(i, 2 * hz) / (2 * hz)
+            session.put(f"{namespace}/joint_states", codec.encode(joint_state(t, -wheel * f, wheel * f, 0 < i <= 2 * hz)))
+            if with_imu:
+                session.put(f"{namespace}/imu", codec.encode(imu(t, rate if 0 < i <= 2 * hz else 0.0)))
+            time.sleep(0.002)   # a sensor's pace, not a burst that a congested link may drop
+        wait_for(lambda: len(odom) >= len(stamps) - (0 if with_imu else 10), timeout=10, what="the odometry")
+        odom.sub.undeclare()
+        with odom.lock:
+            yaw = odom.items[-1].pose.pose.orientation.yaw()
+            order = [o.header.stamp for o in odom.items]
+    assert order == sorted(order) and order[0] == t0
+    if with_imu:
+        assert abs(yaw - math.pi / 2) < 1e-3, yaw
+        assert "no IMU samples" not in run.out
+    else:
+        assert abs(yaw - 0.8 * math.pi / 2) < 1e-3, yaw
+        assert run.out.count("no IMU samples cover") == 1, run.out
