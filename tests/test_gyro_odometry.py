@@ -100,6 +100,19 @@ def test_gyro_learns_its_bias_while_still_and_then_turns_true():
     assert abs(half - 0.5 * 2.01) < 1e-6
 
 
+def test_the_heading_variance_grows_with_the_square_of_the_time_since_the_bias_was_learnt():
+    config = GyroConfig(noise_density=1e-5, bias_sigma=1e-4)
+    gyro = GyroHeading(config)
+    gyro.add(0, (0, 0, 0), (0, 0, 3.71))
+    t, total = 0, 0.0
+    for _ in range(100):                             # 100 s driving, asked a second at a time
+        t_next = feed(gyro, t, 1, (0, 0, 0.1))
+        total += gyro.change(t, t_next)[1]
+        t = t_next
+    # White noise: nd² T; an unknown constant bias: (σ_b T)², which dominates.
+    assert total == pytest.approx(1e-10 * 100 + (1e-4 * 100) ** 2, rel=1e-6)
+
+
 def test_gyro_heading_is_about_the_vertical_on_a_slope():
     tilt = math.radians(20)                          # nose up on a 20° slope
     up = np.array([-math.sin(tilt), 0, math.cos(tilt)])
@@ -147,9 +160,11 @@ def imu(stamp: int, wz: float) -> Imu:
 
 @pytest.mark.parametrize("with_imu", [True, False])
 def test_odometry_plugin_takes_its_heading_from_the_gyro(tmp_path, namespace, port, with_imu):
-    """A turn on the spot of π/2 in 2 s whose wheels show only 80 % of it (scrubbing): with the
-    IMU the estimate turns π/2; its samples arrive after the joint states they cover, which wait.
-    Without an IMU the joint states go through on the wheels' heading after gyro_wait, said once."""
+    """A turn on the spot of π/2 in 2 s whose wheels show only 80 % of it (scrubbing), the rover
+    still turning for 20 ms after its wheels read stopped: with the IMU the estimate turns the
+    gyro's π/4 rad/s × 2.02 s (the stop's first interval is not taken as still); its samples arrive
+    after the joint states they cover, which wait. Without an IMU the joint states go through on the
+    wheels' heading after gyro_wait, said once."""
     with launched(tmp_path, namespace, port, LAUNCH.format(), "odometry") as run:
         session = run.session
         odom = Collector(session, f"{namespace}/odom", Odometry)
@@ -160,7 +175,7 @@ def test_odometry_plugin_takes_its_heading_from_the_gyro(tmp_path, namespace, po
             f = min(i, 2 * hz) / (2 * hz)
             session.put(f"{namespace}/joint_states", codec.encode(joint_state(t, -wheel * f, wheel * f, 0 < i <= 2 * hz)))
             if with_imu:
-                session.put(f"{namespace}/imu", codec.encode(imu(t, rate if 0 < i <= 2 * hz else 0.0)))
+                session.put(f"{namespace}/imu", codec.encode(imu(t, rate if 0 < i <= 2 * hz + 1 else 0.0)))
             time.sleep(0.002)   # a sensor's pace, not a burst that a congested link may drop
         wait_for(lambda: len(odom) >= len(stamps) - (0 if with_imu else 10), timeout=10, what="the odometry")
         odom.sub.undeclare()
@@ -169,7 +184,7 @@ def test_odometry_plugin_takes_its_heading_from_the_gyro(tmp_path, namespace, po
             order = [o.header.stamp for o in odom.items]
     assert order == sorted(order) and order[0] == t0
     if with_imu:
-        assert abs(yaw - math.pi / 2) < 1e-3, yaw
+        assert abs(yaw - rate * 2.02) < 1e-3, yaw
         assert "no IMU samples" not in run.out
     else:
         assert abs(yaw - 0.8 * math.pi / 2) < 1e-3, yaw

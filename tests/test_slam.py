@@ -84,7 +84,12 @@ def test_a_wrongly_offset_prior_is_corrected_by_matching():
     assert abs(between(truth[10], result.pose)[2]) < math.radians(0.5)
 
 
-def test_empty_scans_nan_ranges_and_an_odometry_gap_neither_crash_nor_corrupt_the_map():
+# Refined towards the odometry (navigate_lidar.yaml's setting, for an odometry whose heading is a
+# gyro's: here exact), a gap must still be bridged by the widened search: there is no odometry to
+# pull towards then, only the last pose.
+@pytest.mark.parametrize("local, heading_bias", [
+    ({}, 0.012), ({"refine_towards": "odometry", "rotation_weight": 200, "translation_weight": 5}, 0.0)])
+def test_empty_scans_nan_ranges_and_an_odometry_gap_neither_crash_nor_corrupt_the_map(local, heading_bias):
     def corrupt(i, ranges, odom):
         if 100 <= i < 110:
             return np.full_like(ranges, np.inf), odom       # nothing in range
@@ -98,7 +103,8 @@ def test_empty_scans_nan_ranges_and_an_odometry_gap_neither_crash_nor_corrupt_th
             return ranges, odom + np.array([0.0, 0.0, 0.0])
         return ranges, odom
 
-    slam, truth, odom, live, truth_at_nodes = drive(corrupt=corrupt)
+    slam, truth, odom, live, truth_at_nodes = drive(SlamConfig.model_validate({"local": local}), heading_bias=heading_bias,
+                                                    corrupt=corrupt)
     assert all(np.all(np.isfinite(r.pose)) for _, r in live)
     assert slam.stats.odometry_gaps == 0 or slam.stats.matched > 0
     err = errors(slam.trajectory()[1], truth_at_nodes)

@@ -44,7 +44,7 @@ class ImuModel(BaseModel):
     gyro_noise_density: float = Field(0.07 * _DEG_PER_SQRT_H, ge=0,
                                       description="angle random walk, rad/√s (0.07°/√h)")
     gyro_bias_sigma: float = Field(1.0 * _DEG_PER_H, ge=0, description="σ of the turn-on bias, rad/s (1°/h)")
-    gyro_bias_walk: float = Field(0.1 * _DEG_PER_H / 60, ge=0,
+    gyro_bias_walk: float = Field(0.1 * _DEG_PER_H / math.sqrt(60), ge=0,
                                   description="bias random walk, rad/s per √s (0.1°/h per √min)")
     accel_noise_density: float = Field(0.05 * _MG, ge=0, description="velocity random walk, m/s² per √Hz")
     accel_bias_sigma: float = Field(0.3 * _MG, ge=0, description="σ of the turn-on accelerometer bias, m/s²")

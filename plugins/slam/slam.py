@@ -146,7 +146,9 @@ class Slam2D:
         # By default the refinement is pulled towards the search's result, not the odometry: the
         # search has weighed the odometry already (as Cartographer does after its online
         # correlative search). An odometry better than the matches (a gyro's heading) is the pull.
-        pose, cov = refine(field, hits, start, prior if c.local.refine_towards == "odometry" else start, c.local)
+        # In an odometry gap the prior is only the last pose: no pull towards it then.
+        pull = prior if c.local.refine_towards == "odometry" and not gap else start
+        pose, cov = refine(field, hits, start, pull, c.local)
         score = field.score(transform(pose, hits))
         if score < c.min_local_score:
             return prior, None, score

@@ -5,7 +5,9 @@ With ``heading: gyro`` each joint state waits until the IMU's samples cover its 
 from the simulator at the same instants, so that is at most a sample's delay), then moves the
 estimate by the wheels' distance and the gyro's heading change; a joint state in which no wheel
 moved is a zero-rate update (no heading change) and teaches the gyro its bias. If the IMU falls
-``gyro_wait`` samples behind, or never starts, the wheels' heading is used and that is said once.
+``gyro_wait`` samples behind, or never starts, the wheels' heading is used and that is said (once
+per outage). An interval counts as still only when every joint was stopped at both its ends and no
+wheel turned between.
 """
 
 from __future__ import annotations
@@ -67,6 +69,7 @@ class WheelOdometry(Plugin):
         self.gyro = GyroHeading(p.gyro) if p.heading == "gyro" else None
         self.pending: deque[tuple[int, tuple[float, float], bool]] = deque()   # joint states awaiting the IMU
         self.gyro_late = False
+        self.last_still = False   # whether the last integrated joint state had every joint stopped
 
     def on_joint_states(self, msg: JointState) -> None:
         p = self.params
@@ -98,17 +101,23 @@ class WheelOdometry(Plugin):
         latest = self.gyro.latest
         while self.pending and ((latest is not None and self.pending[0][0] <= latest)
                                 or len(self.pending) > self.params.gyro_wait):
-            stamp, angles, still = self.pending.popleft()
-            last = self.odometry.stamp
+            stamp, angles, stopped = self.pending.popleft()
+            last, last_angles = self.odometry.stamp, self.odometry.angles
+            # Still over the whole interval: stopped at both ends, and no wheel turned between.
+            still = stopped and self.last_still and angles == last_angles
+            self.last_still = stopped
             change = None
             if last is not None and last < stamp and self.gyro.covers(last, stamp):
+                if self.gyro_late:
+                    self.gyro_late = False
+                    self.log.info("IMU samples cover the joint states again from t=%.3f s", stamp / 1e9)
                 if still:
                     self.gyro.still(last, stamp)
                 change = (0.0, 0.0) if still else self.gyro.change(last, stamp)
             elif last is not None and last < stamp and not self.gyro_late:
                 self.gyro_late = True
                 self.log.warning("no IMU samples cover the joint states at t=%.3f s: the heading comes from the "
-                                 "wheels until they do (said once)", stamp / 1e9)
+                                 "wheels until they do", stamp / 1e9)
             self.integrate(stamp, angles, change)
 
     def integrate(self, stamp: int, angles: tuple[float, float], heading_change=None) -> None:

@@ -53,6 +53,7 @@ class GyroHeading:
         self.bias = np.zeros(3)
         self._still_sum = np.zeros(3)     # raw rate integrated over the still intervals, rad
         self._still_s = 0.0
+        self._moving_s = 0.0              # since the last still interval: the bias error's lever arm
         # (stamp ns, heading rad, raw rate integral (3,) rad): cumulative since the first sample
         self._history: deque[tuple[int, float, np.ndarray]] = deque()
 
@@ -107,7 +108,11 @@ class GyroHeading:
         call only where :meth:`covers`."""
         (h0, _), (h1, _) = self._at(t0_ns), self._at(t1_ns)
         dt = (t1_ns - t0_ns) / 1e9
-        var = self.config.noise_density**2 * dt + (self.bias_uncertainty() * dt) ** 2
+        # The bias error is the same at every step, so the heading's error from it grows as
+        # σ_b · T since the last still interval: this step adds σ_b² ((T + dt)² − T²).
+        tau = self._moving_s
+        self._moving_s += dt
+        var = self.config.noise_density**2 * dt + self.bias_uncertainty() ** 2 * (2 * tau * dt + dt * dt)
         return h1 - h0, var
 
     def still(self, t0_ns: int, t1_ns: int) -> None:
@@ -118,6 +123,7 @@ class GyroHeading:
         keep = max(0.0, 1.0 - dt / self.config.bias_window_s)   # forget slowly: the bias wanders
         self._still_sum = self._still_sum * keep + (r1 - r0)
         self._still_s = self._still_s * keep + dt
+        self._moving_s = 0.0
         c = self.config
         if c.bias_sigma == 0:
             return

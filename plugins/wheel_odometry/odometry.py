@@ -109,6 +109,11 @@ class DeadReckoning:
         self.stamp: int | None = None
         self._angles: tuple[float, float] | None = None
 
+    @property
+    def angles(self) -> tuple[float, float] | None:
+        """The last sample's (left, right) wheel angles; None before the first."""
+        return self._angles
+
     def update(self, left_rad: float, right_rad: float, stamp_ns: int,
                heading_change: tuple[float, float] | None = None) -> Update:
         """One sample of the cumulative wheel angles. ``heading_change``: (Δψ, its variance) since
