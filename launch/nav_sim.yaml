@@ -64,8 +64,9 @@ plugins:
   - name: odometry
     plugin: wheel_odometry
     # The figure-eight's 1.5 % calibration error; the heading from the gyro: turning on the spot
-    # scrubs the wheels, whose difference misses 5–10 % of every turn.
-    params: {radius_scale: 1.015, heading: gyro}
+    # scrubs the wheels, whose difference misses 5–10 % of every turn. Roll and pitch from the
+    # accelerometer on TF, so the hazard map measures slopes from level, not from the rover's stance.
+    params: {radius_scale: 1.015, heading: gyro, tilt: true}
   - name: recorder
     plugin: recorder
     params: {output: "${out}", topics: "${record}"}

@@ -114,14 +114,16 @@ def test_the_heading_variance_grows_with_the_square_of_the_time_since_the_bias_w
 
 
 def test_gyro_heading_is_about_the_vertical_on_a_slope():
-    tilt = math.radians(20)                          # nose up on a 20° slope
-    up = np.array([-math.sin(tilt), 0, math.cos(tilt)])
+    tilt = math.radians(20)                          # nose up on a 20° slope: up leans forward in the body
+    up = np.array([math.sin(tilt), 0, math.cos(tilt)])
     gyro = GyroHeading(GyroConfig(bias_sigma=0))
     gyro.add(0, (0, 0, 0), 3.71 * up)
     t = feed(gyro, 0, 5, (0, 0, 0), 3.71 * up)       # the vertical settles (1 s time constant)
     t1 = feed(gyro, t, 2, 0.4 * up, 3.71 * up)       # turning about the world's vertical
     change, _ = gyro.change(t, t1)
     assert abs(change - 0.8) < 1e-3                  # the body-z rate alone would say 0.8 · cos 20° = 0.75
+    roll, pitch = gyro.tilt()
+    assert abs(roll) < 1e-9 and pitch == pytest.approx(-tilt, abs=1e-4)   # REP-103: nose up is negative
 
 
 def test_gyro_refuses_bad_samples():
@@ -153,9 +155,10 @@ def joint_state(stamp: int, left: float, right: float, moving: bool) -> JointSta
     return JointState(header=Header(stamp=stamp, frame_id="base_link"), name=names, position=q, velocity=v)
 
 
-def imu(stamp: int, wz: float) -> Imu:
+def imu(stamp: int, wz: float, up=(0.0, 0.0, 1.0)) -> Imu:
+    ux, uy, uz = (3.71 * u for u in up)
     return Imu(header=Header(stamp=stamp, frame_id="base_link"), angular_velocity=Vector3(z=wz),
-               linear_acceleration=Vector3(z=3.71))
+               linear_acceleration=Vector3(x=ux, y=uy, z=uz))
 
 
 @pytest.mark.parametrize("with_imu", [True, False])
@@ -189,3 +192,33 @@ def test_odometry_plugin_takes_its_heading_from_the_gyro(tmp_path, namespace, po
     else:
         assert abs(yaw - 0.8 * math.pi / 2) < 1e-3, yaw
         assert run.out.count("no IMU samples cover") == 1, run.out
+
+
+def test_odometry_plugin_puts_the_accelerometers_tilt_on_tf(tmp_path, namespace, port):
+    """tilt: true — parked nose up on a 10° slope, rolled 5° about its x axis: odom → base_link carries that
+    roll and pitch (REP-103 signs), the position and heading stay planar."""
+    from sojourn.core.tf import TfListener
+    from sojourn.core.transforms import rpy_from_quat
+
+    pitch, roll = math.radians(10), math.radians(5)
+    up = (math.sin(pitch), math.cos(pitch) * math.sin(roll), math.cos(pitch) * math.cos(roll))
+    launch = LAUNCH.replace("gyro_wait: 10}", "gyro_wait: 10, tilt: true}")
+    with launched(tmp_path, namespace, port, launch.format(), "odometry") as run:
+        session = run.session
+        odom = Collector(session, f"{namespace}/odom", Odometry)
+        tf = TfListener(session, namespace)
+        t0 = 10 * S
+        stamps = [t0 + i * S // 50 for i in range(300)]      # 6 s: the vertical's low-pass settles
+        for t in stamps:
+            session.put(f"{namespace}/joint_states", codec.encode(joint_state(t, 0.0, 0.0, False)))
+            session.put(f"{namespace}/imu", codec.encode(imu(t, 0.0, up)))
+            time.sleep(0.002)
+        wait_for(lambda: len(odom) >= len(stamps), timeout=10, what="the odometry")
+        base = tf.lookup("odom", "base_link", stamps[-1], timeout_s=3)
+        tf.close()
+        odom.sub.undeclare()
+        q = odom.items[-1].pose.pose.orientation
+    r, p, y = rpy_from_quat(base.rotation)
+    assert r == pytest.approx(roll, abs=1e-3) and p == pytest.approx(-pitch, abs=1e-3) and abs(y) < 1e-9
+    assert np.allclose(base.translation, 0.0)
+    assert np.allclose(rpy_from_quat([q.x, q.y, q.z, q.w]), (r, p, y), atol=1e-9)

@@ -140,3 +140,33 @@ def test_the_window_follows_the_rover_and_reanchoring_moves_what_was_seen():
     g2 = grid.geometry
     assert g2.origin_x > g.origin_x
     assert grid.lidar[tuple(int(v) for v in g2.to_cell(-y, x + 0.5))] == 6
+
+
+def test_a_tilted_rover_sees_level_ground_level_once_its_estimate_carries_the_tilt():
+    """The rover pitched 15° nose up (its front wheels on a rock) looking at flat ground: placed by a
+    planar estimate the ground reads as a 15° slope; placed by an estimate with the IMU's roll and
+    pitch on odom → base_link (wheel_odometry's tilt), level."""
+    from sojourn.core.transforms import quat_from_rpy
+
+    world = _world()
+    renderer = DepthRenderer(raycasting_scene(build_meshes(world)), DepthCamera.Params(width=320, height=180, seed=2))
+    base_from_optical = renderer.mount @ OPTICAL_FROM_LINK
+    yaw = math.pi / 2                                               # facing +y: flat ground, no rock
+    tilted = RigidTransform(np.array([0.0, -4.0, 0.2]), quat_from_rpy(0.0, -math.radians(15), yaw))
+    _, points = renderer.render(tilted)
+
+    def slope_ahead(base: RigidTransform) -> float:
+        geometry = GridGeometry.centred(0, -4, 12, 0.1)
+        sensor = base @ base_from_optical
+        cells = bin_points(sensor.apply(points.astype(np.float64)), tuple(sensor.translation[:2]), geometry, 8.0, 2)
+        terrain = analyse(cells, geometry, TerrainConfig())
+        grid = HazardGrid(geometry, CostConfig())
+        grid.insert_terrain(terrain)
+        r0, c = geometry.to_cell(0.0, -2.5)
+        r1, _ = geometry.to_cell(0.0, -1.0)
+        window = grid.layers["slope"][int(min(r0, r1)):int(max(r0, r1)) + 1, int(c) - 5:int(c) + 6]
+        return float(np.nanmedian(window))
+
+    planar = RigidTransform(np.array([0.0, -4.0, 0.2]), quat_from_rpy(0.0, 0.0, yaw))
+    assert slope_ahead(planar) > 10                                 # the tilt read as terrain
+    assert slope_ahead(tilted) < 3                                  # level

@@ -21,7 +21,7 @@ from pydantic import BaseModel, Field
 
 from sojourn.core.plugin import Input, Output, Plugin
 from sojourn.core.tf import to_msg
-from sojourn.core.transforms import RigidTransform
+from sojourn.core.transforms import RigidTransform, quat_from_rpy, quat_from_yaw
 from sojourn.plugins.sojourner import RoverGeometry
 from sojourn.plugins.wheel_odometry.gyro import GyroConfig, GyroHeading
 from sojourn.plugins.wheel_odometry.odometry import DeadReckoning, NoiseModel, Update
@@ -31,6 +31,7 @@ from sojourn.schemas.nav import PoseWithCovariance, TwistWithCovariance
 __all__ = ["DeadReckoning", "GyroConfig", "GyroHeading", "NoiseModel", "Update", "WheelOdometry"]
 
 _N = NoiseModel()
+_TILT_SIGMA = 0.01    # rad: roll and pitch from the low-passed accelerometer while driving gently
 _STILL_RAD_S = 1e-4   # every joint slower than this: the rover stands still (a wheel moves < 7 µm/s)
 
 
@@ -53,6 +54,9 @@ class WheelOdometry(Plugin):
         heading: Literal["wheels", "gyro"] = Field("wheels", description="what turns the estimate: the wheels' "
                                                    "difference (the thesis's), or the gyro on `imu`")
         gyro: GyroConfig = Field(default_factory=GyroConfig, description="heading: gyro — the gyro's noise")
+        tilt: bool = Field(False, description="heading: gyro — also put the accelerometer's roll and pitch on "
+                                              "odom → base_link and odom (x, y and heading stay planar), so "
+                                              "what is placed through base_link, such as depth points, is level")
         gyro_wait: int = Field(25, ge=1, description="heading: gyro — joint states held for the IMU at most; "
                                                      "beyond, the oldest is taken with the wheels' heading")
 
@@ -139,12 +143,19 @@ class WheelOdometry(Plugin):
 
     def send(self, stamp: int) -> None:
         p, o = self.params, self.odometry
+        covariance = o.pose_covariance()
+        rotation = quat_from_yaw(o.yaw)
+        if p.tilt and self.gyro is not None and self.gyro.latest is not None:
+            roll, pitch = self.gyro.tilt()
+            rotation = quat_from_rpy(roll, pitch, o.yaw)
+            covariance[3, 3] = covariance[4, 4] = _TILT_SIGMA ** 2
         if p.publish_tf:
-            base = RigidTransform.from_pose2d(o.x, o.y, o.yaw)
+            base = RigidTransform(np.array([o.x, o.y, 0.0]), rotation)
             self.send_transforms([to_msg(p.odom_frame, p.base_frame, stamp, base)])
+        qx, qy, qz, qw = (float(v) for v in rotation)
         self.publish("odom", Odometry(
             header=Header(stamp=stamp, frame_id=p.odom_frame), child_frame_id=p.base_frame,
-            pose=PoseWithCovariance(pose=Pose(position=Vector3(x=o.x, y=o.y), orientation=Quaternion.from_yaw(o.yaw)),
-                                    covariance=o.pose_covariance()),
+            pose=PoseWithCovariance(pose=Pose(position=Vector3(x=o.x, y=o.y), orientation=Quaternion(x=qx, y=qy, z=qz, w=qw)),
+                                    covariance=covariance),
             twist=TwistWithCovariance(twist=Twist(linear=Vector3(x=o.v), angular=Vector3(z=o.omega)),
                                       covariance=self.twist_cov)))

@@ -91,6 +91,11 @@ class GyroHeading:
             up = (1 - weight) * self.up + weight * force / n
             self.up = up / np.linalg.norm(up)
 
+    def tilt(self) -> tuple[float, float]:
+        """(roll, pitch) of the body from the vertical, rad (REP-103: pitch positive nose down)."""
+        ux, uy, uz = self.up
+        return math.atan2(uy, uz), math.atan2(-ux, math.hypot(uy, uz))
+
     def covers(self, t0_ns: int, t1_ns: int) -> bool:
         return bool(self._history) and self._history[0][0] <= t0_ns and t1_ns <= self._history[-1][0]
 
