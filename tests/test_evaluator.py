@@ -287,3 +287,18 @@ def test_evaluator_plugin_publishes_running_statistics_over_zenoh(tmp_path, name
         sub.undeclare()
     assert run.proc.returncode == 0, run.out
     assert "ignoring estimate samples without a stamp or with non-finite poses" in run.out
+
+
+def test_two_tum_files_in_a_world_frame_are_compared_in_that_frame(tmp_path):
+    """Both files in a world frame whose origin is not the first pose (issue 14): the default for
+    TUM files takes them in that one frame, as evo_ape does; `--anchor truth` (a recording's
+    default) would read the estimate as starting at the truth's first pose, metres off."""
+    est = Trajectory(TRUTH.stamps, TRUTH.positions + np.array([0.1, 0.0, 0.0]), TRUTH.orientations, name="est")
+    r = evaluate(TRUTH, est, anchor="common")
+    assert np.allclose(r.norm.mean, 0.1) and np.allclose(r.norm.std, 0.0, atol=1e-12)
+    assert evaluate(TRUTH, est, anchor="truth").norm.mean > 3.0
+    truth_file, est_file = TRUTH.to_tum(tmp_path / "truth.tum"), est.to_tum(tmp_path / "est.tum")
+    out = sojourn("eval", "--truth", str(truth_file), str(est_file), "-o", str(tmp_path / "r"), timeout=60)
+    assert out.returncode == 0, out.stdout
+    assert "| x̄ (eq. 7.1) |" in out.stdout and "| 0.1000 |" in out.stdout.split("x̄ (eq. 7.1)")[1].split("\n")[0]
+    assert "anchor `common`" in (tmp_path / "r" / "report.md").read_text()

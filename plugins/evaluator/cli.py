@@ -33,10 +33,12 @@ def register(subparsers) -> None:
     p.add_argument("--rpe-unit", choices=("m", "s"), default="m", help="RPE step in metres driven or seconds")
     p.add_argument("--t-offset", type=float, default=0.0, metavar="S",
                    help="seconds added to the estimates' stamps before association")
-    p.add_argument("--anchor", choices=("truth", "estimate"), default="truth",
-                   help="start frame: the estimate is taken to be in the truth's first pose (default), or "
-                   "both start from their pose at the estimate's first sample (evo's --align_origin), "
-                   "for an estimator that starts later than the run")
+    p.add_argument("--anchor", choices=("truth", "estimate", "common"), default=None,
+                   help="start frame: `truth` — the estimate's frame is the truth's first pose (the default "
+                   "for a recording: odom and map begin with the run); `common` — both are in one frame "
+                   "(the default for TUM files, as evo_ape takes them); `estimate` — both start from their "
+                   "pose at the estimate's first sample (evo's --align_origin), for an estimator that starts "
+                   "later than the run")
     p.add_argument("--tum-out", default=None, metavar="DIR", help="write the trajectories as TUM files here")
     p.add_argument("-o", "--output", default=None, metavar="DIR", help="write report.md, evaluation.json and plots here")
     p.set_defaults(func=cmd_eval)
@@ -63,7 +65,8 @@ def cmd_eval(a: argparse.Namespace) -> int:
                 raise TrajectoryError("--estimate picks keys of a recording; with TUM files, list the files")
             inputs = offline.from_tum(a.truth, a.inputs, a.map)
         t_read = time.perf_counter() - t0
-        reports = offline.run(inputs, a.rpe_delta, a.rpe_unit, a.t_offset, a.anchor)
+        anchor = a.anchor or ("truth" if recordings else "common")
+        reports = offline.run(inputs, a.rpe_delta, a.rpe_unit, a.t_offset, anchor)
         for note in inputs.notes:
             print(f"note: {note}")
         for r in reports:
@@ -73,7 +76,7 @@ def cmd_eval(a: argparse.Namespace) -> int:
             print(f"TUM files: {', '.join(map(str, files))}")
         if a.output:
             command = "sojourn eval " + " ".join(shlex.quote(x) for x in sys.argv[2:]) if len(sys.argv) > 2 else ""
-            print(f"report: {offline.write_report(a.output, inputs, reports, command, a.world)}")
+            print(f"report: {offline.write_report(a.output, inputs, reports, command, a.world, anchor)}")
     except (TrajectoryError, MapError, RecordingError, ValueError, OSError) as e:
         print(f"sojourn eval: error: {e}", file=sys.stderr)
         return 2

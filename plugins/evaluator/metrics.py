@@ -168,7 +168,7 @@ def relative_pose_error(truth: Trajectory, estimate: Trajectory, delta: float = 
     return Rpe(delta, unit, len(i), Stats.of(np.hypot(*(et - gt).T)), Stats.of(np.abs(_wrap(er - gr))))
 
 
-ANCHORS = ("estimate", "truth")
+ANCHORS = ("common", "estimate", "truth")
 
 
 def evaluate(truth: Trajectory, estimate: Trajectory, rpe_delta: float = 1.0, rpe_unit: str = "m",
@@ -180,11 +180,15 @@ def evaluate(truth: Trajectory, estimate: Trajectory, rpe_delta: float = 1.0, rp
     truth's first pose, for one whose frame began with the run (odom, and a map on it);
     ``estimate`` — both trajectories from their pose at the estimate's first sample, for an
     estimator whose frame begins when it does (a visual odometry's first image; evo's
-    ``--align_origin``)."""
+    ``--align_origin``); ``common`` — both already in one frame (two TUM files in a world frame, as
+    ``evo_ape`` compares them), each moved into the truth's start frame by the same transform."""
     if anchor not in ANCHORS:
         raise ValueError(f"anchor must be one of {ANCHORS}, not {anchor!r}")
-    if anchor == "truth":
-        truth = truth.transformed(truth.start_frame().inverse(), frame="start")
+    if anchor in ("truth", "common"):
+        to_start = truth.start_frame().inverse()
+        truth = truth.transformed(to_start, frame="start")
+        if anchor == "common":
+            estimate = estimate.transformed(to_start, frame="start")
         gt, est, skipped = associate(truth, estimate, t_offset_s)
     else:
         gt, est, skipped = associate(truth, estimate, t_offset_s)

@@ -122,7 +122,7 @@ def run(inputs: Inputs, rpe_delta: float = 1.0, rpe_unit: str = "m", t_offset_s:
 
 
 def write_report(directory: str | os.PathLike, inputs: Inputs, reports: list[Report], command: str = "",
-                 world: str | None = None) -> Path:
+                 world: str | None = None, anchor: str = "truth") -> Path:
     """report.md, evaluation.json, trajectory.png, errors.png (and map.png when there is a map)."""
     from sojourn.plugins.evaluator import plot
 
@@ -139,10 +139,13 @@ def write_report(directory: str | os.PathLike, inputs: Inputs, reports: list[Rep
     lines = ["# Trajectory evaluation", ""]
     if command:
         lines += ["```", command, "```", ""]
+    where = {"truth": "where the estimates' frames (odom, map) begin",
+             "common": "the estimates taken in the truth's own frame and moved with it",
+             "estimate": "each estimate and the truth then taken from their poses at its first sample"}[anchor]
     lines += [f"Ground truth `{inputs.truth.name}` ({len(inputs.truth)} poses, frame `{inputs.truth.frame or '?'}`). "
               f"Errors P_err = GT − P are in the start frame: the ground truth's first pose "
-              f"(x {x:.3f} m, y {y:.3f} m, heading {start.yaw:.4f} rad), where the estimates' frames "
-              "(odom, map) begin; no fitting. See docs/evaluation.md.", ""]
+              f"(x {x:.3f} m, y {y:.3f} m, heading {start.yaw:.4f} rad), {where} (anchor `{anchor}`); "
+              "no fitting. See docs/evaluation.md.", ""]
     lines += [f"- {n}" for n in inputs.notes] + ([""] if inputs.notes else [])
     for r in reports:
         lines += [f"## {r.estimate}", "", table(r), ""]
