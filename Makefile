@@ -6,8 +6,11 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 DEBS   := libusb-1.0-0 libgl1
+# Pinned versions for demo and test (pyproject.toml's ranges stay loose for pip users); `make lock`
+# resolves the ranges afresh in a scratch virtualenv and writes them here.
+LOCK   := constraints.txt
 
-.PHONY: demo test bench schemas clean
+.PHONY: demo test bench schemas clean lock
 
 # The demo's goals on nav_moderate: bench/nav.py's TrueWorld.legs(3, default_rng([7, 0]), lo=9, hi=13,
 # min_detour_m=0.8) — 9–13 m apart, each where the straight line passes a rock too tall to climb and the
@@ -15,13 +18,20 @@ DEBS   := libusb-1.0-0 libgl1
 NAV_WORLD := plugins/mars_world/worlds/nav_moderate.yaml
 NAV_GOALS := waypoints=[{x: -11.0, y: -4.98, yaw: -2.717}, {x: -5.64, y: 6.07, yaw: 1.119}, {x: 5.28, y: 12.03, yaw: 0.5}]
 
-$(STAMP): pyproject.toml scripts/ensure-debs
+$(STAMP): pyproject.toml $(LOCK) scripts/ensure-debs
 	@scripts/ensure-debs $(DEBS)
 	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' || \
 		{ echo "error: sojourn needs Python >= 3.11 ($(PYTHON) is $$($(PYTHON) --version))"; exit 1; }
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[test]'
+	$(BIN)/python -m pip install -q --disable-pip-version-check -c $(LOCK) -e '.[test]'
 	@touch $(STAMP)
+
+lock:
+	rm -rf .venv-lock && $(PYTHON) -m venv .venv-lock
+	.venv-lock/bin/python -m pip install -q --disable-pip-version-check '.[test]'
+	{ head -2 $(LOCK); .venv-lock/bin/python -m pip freeze --exclude-editable | grep -v '^sojourn'; } > $(LOCK).new
+	mv $(LOCK).new $(LOCK) && rm -rf .venv-lock
+	@echo "wrote $(LOCK): run make test, then commit it"
 
 # The whole mission (launch/mission.yaml): the figure-eight through the rock field with every
 # sensor on, in lockstep, visual odometry and the RGB-D scan made live, and the SLAM on LiDAR +
@@ -61,4 +71,4 @@ schemas: $(STAMP)
 	$(BIN)/sojourn schemas export
 
 clean:
-	rm -rf $(VENV) runs build *.egg-info
+	rm -rf $(VENV) .venv-lock runs build *.egg-info
