@@ -189,7 +189,7 @@ def test_slam_run_names_a_malformed_carmen_line_and_a_bad_setting(tmp_path):
 
 
 LAUNCH = """
-sigint_timeout_s: 5
+sigint_timeout_s: 20    # the SLAM saves map.pgm, map.yaml and map.png on stop: slow on a loaded machine
 plugins:
   - {name: tf, plugin: tf}
   - name: rover

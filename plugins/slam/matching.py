@@ -200,11 +200,23 @@ def _covariance(jac: np.ndarray, residual: np.ndarray, c: LocalMatchConfig) -> n
         cov = sigma2 * np.linalg.inv(info + 1e-9 * np.eye(3))
     except np.linalg.LinAlgError:
         return np.diag(_MAX_SIGMA ** 2)
-    cov = 0.5 * (cov + cov.T) + floor
-    # A scan that pins nothing is trusted no less than this (scaling keeps the matrix PSD).
-    sigma = np.sqrt(np.diag(cov))
-    s = np.minimum(sigma, _MAX_SIGMA) / sigma
-    return cov * np.outer(s, s)
+    return _bounded(0.5 * (cov + cov.T) + floor, floor)
+
+
+def _bounded(cov: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    """``cov`` with its principal σ kept between the floor's and _MAX_SIGMA's, in units scaled by
+    _MAX_SIGMA (x, y in m against θ in rad): a scan that pins nothing is trusted no less than that,
+    and one that pins a direction no more than the floor. Bounding the eigenvalues, not the
+    diagonal, keeps the matrix well conditioned: a match among one or two rocks trades heading
+    for position (x and θ nearly fully correlated), and a diagonal cap kept that correlation, a
+    near-singular covariance whose information the pose graph's solver could not factor."""
+    unit = np.diag(1.0 / _MAX_SIGMA)
+    w, v = np.linalg.eigh(unit @ cov @ unit)
+    lo = float(np.min(np.diag(unit @ floor @ unit)))
+    w = np.clip(w, lo, 1.0)
+    scaled = (v * w) @ v.T
+    back = np.diag(_MAX_SIGMA)
+    return back @ scaled @ back
 
 
 def _wrap(a: float) -> float:
