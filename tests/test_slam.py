@@ -282,3 +282,31 @@ def test_refining_towards_an_exact_heading_keeps_it_where_matches_are_poor():
 
     by_search, by_odometry = heading_error("search"), heading_error("odometry")
     assert by_odometry < 0.2 and by_odometry < 0.5 * by_search, (by_odometry, by_search)
+
+
+def test_a_match_that_trades_heading_for_position_gets_a_well_conditioned_covariance():
+    """What crashed the SLAM on nav_sparse: a match among one or two rocks, x and θ almost fully
+    correlated and x unpinned; the diagonal cap kept the correlation and gtsam could not factor
+    it. Bounded by its eigenvalues it stays symmetric positive definite, within the floor and cap."""
+    import gtsam
+
+    from sojourn.plugins.slam.matching import _MAX_SIGMA, LocalMatchConfig, _bounded
+    from sojourn.plugins.slam.pose_graph import PoseGraph, PoseGraphConfig
+
+    c = LocalMatchConfig()
+    floor = np.diag([c.min_sigma_xy ** 2, c.min_sigma_xy ** 2, c.min_sigma_theta ** 2])
+    a = np.array([1.0, 0.0, 0.05])                       # x and θ move together
+    raw = 400.0 * np.outer(a, a) + np.diag([1e-8, 1e-4, 1e-8])
+    cov = _bounded(raw + floor, floor)
+    unit = np.diag(1 / _MAX_SIGMA)
+    w = np.linalg.eigvalsh(unit @ cov @ unit)
+    assert np.allclose(cov, cov.T) and w.min() >= (c.min_sigma_xy / _MAX_SIGMA[0]) ** 2 * (1 - 1e-9)
+    assert w.max() <= 1 + 1e-9 and np.all(np.sqrt(np.diag(cov)) <= _MAX_SIGMA + 1e-9)
+    graph = PoseGraph(PoseGraphConfig())                 # and the solver takes it
+    graph.add_node(np.zeros(3))
+    graph.update()
+    graph.add_node(np.array([0.2, 0.0, 0.0]))
+    graph.add_between(0, 1, np.array([0.2, 0.0, 0.0]), cov)
+    graph.update()
+    assert np.allclose(graph.pose(1), [0.2, 0.0, 0.0], atol=1e-6)
+    assert isinstance(gtsam.noiseModel.Gaussian.Covariance(cov), gtsam.noiseModel.Gaussian)
