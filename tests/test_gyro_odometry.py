@@ -222,3 +222,13 @@ def test_odometry_plugin_puts_the_accelerometers_tilt_on_tf(tmp_path, namespace,
     assert r == pytest.approx(roll, abs=1e-3) and p == pytest.approx(-pitch, abs=1e-3) and abs(y) < 1e-9
     assert np.allclose(base.translation, 0.0)
     assert np.allclose(rpy_from_quat([q.x, q.y, q.z, q.w]), (r, p, y), atol=1e-9)
+
+
+def test_tilt_without_the_gyro_is_refused_with_the_reason():
+    from pydantic import ValidationError
+
+    from sojourn.plugins.wheel_odometry import WheelOdometry
+
+    with pytest.raises(ValidationError, match="tilt: true needs heading: gyro"):
+        WheelOdometry.Params(tilt=True)
+    assert WheelOdometry.Params(tilt=True, heading="gyro").tilt

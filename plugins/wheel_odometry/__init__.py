@@ -17,7 +17,7 @@ from collections import deque
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, model_validator
 
 from sojourn.core.plugin import Input, Output, Plugin
 from sojourn.core.tf import to_msg
@@ -59,6 +59,12 @@ class WheelOdometry(Plugin):
                                               "what is placed through base_link, such as depth points, is level")
         gyro_wait: int = Field(25, ge=1, description="heading: gyro — joint states held for the IMU at most; "
                                                      "beyond, the oldest is taken with the wheels' heading")
+
+        @model_validator(mode="after")
+        def _tilt_needs_the_imu(self):
+            if self.tilt and self.heading != "gyro":
+                raise ValueError("tilt: true needs heading: gyro (the roll and pitch come from the IMU on `imu`)")
+            return self
 
     # Every sample moves the estimate, so none may be dropped while the handler is busy.
     inputs = {"joint_states": Input(JointState, queue=100), "imu": Input(Imu, queue=100)}
