@@ -24,6 +24,7 @@ plugin needs no locks. Each plugin runs as its own process (see ``sojourn.core.n
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable, ClassVar
 
@@ -116,6 +117,18 @@ class Plugin:
 
     def publish(self, output: str, msg: Message) -> None:
         self._rt.publish(output, msg)
+
+    def missing_nodes(self, names, timeout_s: float, stop=None) -> set[str]:
+        """Wait until the nodes ``names`` of this namespace are up (their liveliness tokens), for at
+        most ``timeout_s`` of wall time or until the event ``stop`` is set; the names still missing."""
+        deadline, missing = time.monotonic() + timeout_s, set(names)
+        while missing and not (stop is not None and stop.is_set()):
+            missing -= {str(r.ok.key_expr).rsplit("/", 1)[1]
+                        for r in self.session.liveliness().get(f"{self.namespace}/@node/*", timeout=1.0) if r.ok}
+            if not missing or time.monotonic() > deadline:
+                break
+            time.sleep(0.1)
+        return missing
 
     def every(self, period_s: float, callback: Callable[[], None]) -> None:
         """Call ``callback`` every ``period_s`` seconds of the run's clock."""

@@ -27,7 +27,6 @@ The status goes out on ``nav/status`` (NavStatus) at every change and at ``statu
 from __future__ import annotations
 
 import math
-import time
 from typing import Literal
 
 import numpy as np
@@ -153,15 +152,9 @@ class Navigator(Plugin):
         """Join the command schedule only once the nodes it relies on are up: a simulator in
         lockstep starts when the navigator announces, and its clock must not run while the planner
         is still compiling its search (the navigator would take it for dead)."""
-        deadline = time.monotonic() + self.params.wait_for_nodes_s
-        for name in self.params.wait_for_nodes:
-            key = f"{self.namespace}/@node/{name}"
-            while not any(r.ok is not None for r in self.session.liveliness().get(key, timeout=1.0)):
-                if time.monotonic() > deadline:
-                    self.log.warning("%s is not up after %.0f s: going on without waiting for it", name,
-                                     self.params.wait_for_nodes_s)
-                    break
-                time.sleep(0.1)
+        p = self.params
+        for name in sorted(self.missing_nodes(p.wait_for_nodes, p.wait_for_nodes_s)):
+            self.log.warning("%s is not up after %.0f s: going on without waiting for it", name, p.wait_for_nodes_s)
 
     def _reset_goal_state(self) -> None:
         self.plan_ok = False

@@ -11,7 +11,6 @@ clock: it is what drives the run's sim clock.
 from __future__ import annotations
 
 import threading
-import time
 from pathlib import Path
 
 from pydantic import BaseModel, Field
@@ -61,17 +60,11 @@ class Replay(Plugin):
                 self._rt.request_stop()
 
     def wait_for_nodes(self) -> bool:
-        deadline, missing = time.monotonic() + self.params.wait_timeout_s, set(self.params.wait_for)
-        while missing and not self.stop.is_set():
-            up = {str(r.ok.key_expr).rsplit("/", 1)[1]
-                  for r in self.session.liveliness().get(f"{self.namespace}/@node/*", timeout=1.0) if r.ok}
-            missing -= up
-            if missing and time.monotonic() > deadline:
-                self.log.error("%s not up after %.0f s: not replaying", ", ".join(sorted(missing)),
-                               self.params.wait_timeout_s)
-                return False
-            if missing:
-                time.sleep(0.2)
+        p = self.params
+        missing = self.missing_nodes(p.wait_for, p.wait_timeout_s, self.stop)
+        if missing and not self.stop.is_set():
+            self.log.error("%s not up after %.0f s: not replaying", ", ".join(sorted(missing)), p.wait_timeout_s)
+            return False
         return not self.stop.is_set()
 
     def on_stop(self) -> None:

@@ -21,6 +21,7 @@ Maimone et al. 2007).
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import deque
 
@@ -100,9 +101,8 @@ class GyroHeading:
         return bool(self._history) and self._history[0][0] <= t0_ns and t1_ns <= self._history[-1][0]
 
     def _at(self, stamp_ns: int) -> tuple[float, np.ndarray]:
-        stamps = [h[0] for h in self._history]
-        i = int(np.searchsorted(stamps, stamp_ns))
-        if i < len(stamps) and stamps[i] == stamp_ns:
+        i = bisect.bisect_left(self._history, stamp_ns, key=lambda h: h[0])
+        if i < len(self._history) and self._history[i][0] == stamp_ns:
             return self._history[i][1], self._history[i][2]
         (ta, ha, ra), (tb, hb, rb) = self._history[i - 1], self._history[i]
         f = (stamp_ns - ta) / (tb - ta)
