@@ -25,6 +25,7 @@ import math
 import subprocess
 import sys
 import time
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -163,6 +164,12 @@ def summary(rows: list[dict], densities: dict[str, float]) -> str:
     return "\n".join(lines)
 
 
+def goal_stream(world: str) -> int:
+    """The world's own random stream of goals, so a world gets the same legs whichever others are
+    driven with it (the three navigation worlds keep the legs of the first full run, 2026-12-17)."""
+    return {"dense": 0, "moderate": 1, "sparse": 2}.get(world, zlib.crc32(world.encode()))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--worlds", default="sparse,moderate,dense")
@@ -181,11 +188,11 @@ def main() -> None:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     rows, densities = [], {}
-    for i, name in enumerate(a.worlds.split(",")):
+    for name in a.worlds.split(","):
         world = TrueWorld(world_path(name))
         sf = world.cfg.rock_field.size_frequency
         densities[name] = sf.k if sf is not None else math.nan
-        legs = world.legs(legs_n, np.random.default_rng([a.seed, i]), a.lo, a.hi)
+        legs = world.legs(legs_n, np.random.default_rng([a.seed, goal_stream(name)]), a.lo, a.hi)
         print(f"{name}: k = {densities[name]:.2f}, legs {legs}", flush=True)
         rec = out / f"{name}.mcap"
         wall = math.nan if a.score_only else drive(Path(a.launch), world_path(name), legs, rec, a.speed)[0]

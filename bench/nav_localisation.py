@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 #: navigate_lidar.yaml's slam settings.
 BASE = ["local.refine_towards=odometry", "local.rotation_weight=200", "local.translation_weight=5",
-        "local.prior_distance_weight=1.0", "odometry_scale.estimate=true"]
+        "local.prior_distance_weight=1.0", "odometry_scale.estimate=true", "submaps.grid.hit_margin=0.2"]
 VARIANTS = {"navigate_lidar": [], "without the scale": ["odometry_scale.estimate=false"]}
 
 

@@ -36,7 +36,11 @@ plugins:
       # (the wheels' slip and calibration, a few %) loosely; the search still corrects both.
       # The wheels' distance is a few % long (slip, a radius off): the scale is learnt from the
       # matches where the rocks pin the travel and shortens the steps where they do not.
+      # A beam's last 0.2 m is not marked free: beams grazing a rock's flank would otherwise erode
+      # it ahead of the rover and the matches come short (offline on bench_nav's nav_moderate
+      # recording: mean error at the goals 0.369 → 0.255 m).
       slam: {local: {refine_towards: odometry, rotation_weight: 200, translation_weight: 5,
                      prior_distance_weight: 1.0},
-             odometry_scale: {estimate: true}}
+             odometry_scale: {estimate: true},
+             submaps: {grid: {hit_margin: 0.2}}}
     remap: {map: slam/map, map_binary: slam/map_binary, pose: slam/pose, path: slam/path}

@@ -79,11 +79,68 @@ def pillar_field(seed: int, pillars: int, max_radius: float = 0.35) -> World:
     return world
 
 
-def loop_path(n: int, laps: float = 1.0) -> np.ndarray:
+def office(seed: int = 0, length: float = 40.0, width: float = 12.0, corridor: float = 2.0,
+           room: float = 5.0, door: float = 1.0) -> World:
+    """An office floor: a ring corridor ``corridor`` m wide whose centre line is the rectangle
+    (0, 0)–(length, width), rooms ``room`` m deep along both long sides, each with a doorway onto the
+    corridor at a seeded place, and a few seeded pieces of furniture (round) in the rooms. The
+    corridor's walls are long and straight: what a map bent by a biased odometry shows."""
+    rng = np.random.default_rng(seed)
+    h = corridor / 2
+    segs, furniture = [], []
+
+    def box(x0, y0, x1, y1):
+        c = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+        segs.extend((*c[i], *c[(i + 1) % 4]) for i in range(4))
+
+    box(h, h, length - h, width - h)                              # the block the corridor goes round
+    # The corridor's outer wall on the long sides has a doorway per room; the short ends are plain.
+    for y_wall, y_far in ((-h, -h - room), (width + h, width + h + room)):
+        edges = np.arange(-h, length + h + 1e-9, room)
+        if edges[-1] < length + h - 1e-9:
+            edges = np.append(edges, length + h)
+        x = edges[0]
+        for a, b in zip(edges[:-1], edges[1:]):
+            d = rng.uniform(a + 0.3, b - 0.3 - door)
+            segs += [(x, y_wall, d, y_wall)]
+            x = d + door
+            segs.append((a, y_wall, a, y_far))                    # the partition between rooms
+            for _ in range(2):                                    # furniture
+                c = rng.uniform([a + 0.6, min(y_wall, y_far) + 0.6], [b - 0.6, max(y_wall, y_far) - 0.6])
+                furniture.append((*c, rng.uniform(0.2, 0.4)))
+        segs += [(x, y_wall, edges[-1], y_wall), (edges[-1], y_wall, edges[-1], y_far)]
+        segs.append((edges[0], y_far, edges[-1], y_far))
+    segs += [(-h, -h, -h, width + h), (length + h, -h, length + h, width + h)]
+    world = World(seed, pillars=0)
+    world.segments = np.array(segs, dtype=float)
+    world.circles = np.array(furniture).reshape(-1, 3)
+    return world
+
+
+#: office()'s defaults: the corridor's centre line, a rounded rectangle (x0, y0, x1, y1, corner radius).
+OFFICE_BOX = (0.0, 0.0, 40.0, 12.0, 1.0)
+
+
+def office_loop(seed: int, laps: float = 1.05, step: float = 0.05):
+    """office(seed) and a drive round its corridor (a pose every ``step`` m, a little over a lap so
+    the loop closes): the path in the building's frame, the truth in the map frame, and the
+    building's pose in the map. The map's frame is the first pose's; the building sits at a seeded
+    angle and sub-cell offset in it, so its walls do not line up with a grid's cells (in a real
+    building they never do, and walls along cell boundaries bias a grid matcher)."""
+    x0, y0, x1, y1, r = OFFICE_BOX
+    perimeter = 2 * (x1 - x0 - 2 * r) + 2 * (y1 - y0 - 2 * r) + 2 * math.pi * r
+    path = loop_path(int(perimeter * laps / step), laps=laps, box=OFFICE_BOX)
+    rng = np.random.default_rng([seed, 7])
+    at = np.array([*rng.uniform(0, 0.05, 2), rng.uniform(-math.pi, math.pi)])
+    building = compose(at, between(path[0], np.zeros(3)))
+    return office(seed), path, np.array([compose(building, p) for p in path]), building
+
+
+def loop_path(n: int, laps: float = 1.0, box: tuple = (0.0, 0.0, 16.0, 8.0, 1.5)) -> np.ndarray:
     """Poses (x, y, θ) around the corridor's centre line, counter-clockwise, from the start
-    (x 1.5, y 0, heading +x); one lap ends where it began."""
-    # A rounded rectangle through the corridor (x 0–16, y 0–8), corners of radius 1.5.
-    x0, y0, x1, y1, r = 0.0, 0.0, 16.0, 8.0, 1.5
+    (x r, y 0, heading +x); one lap ends where it began. ``box`` is the rounded rectangle
+    (x0, y0, x1, y1, corner radius): the ring corridor's by default, ``office``'s with its own."""
+    x0, y0, x1, y1, r = box
     straight = [(x1 - x0 - 2 * r), (y1 - y0 - 2 * r)]
     arc = math.pi / 2 * r
     total = 2 * straight[0] + 2 * straight[1] + 4 * arc

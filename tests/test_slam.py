@@ -5,14 +5,17 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path as Path_
 
 import numpy as np
 import pytest
 import yaml
 
 from conftest import Collector, launched, sojourn, wait_for
-from planar_world import BEAMS, World, between, compose, drifting_odometry, loop_path, pillar_field, scan_at
+from planar_world import (BEAMS, World, between, compose, drifting_odometry, loop_path, office_loop, pillar_field,
+                          scan_at)
 from sojourn.core.tf import TfListener
+from sojourn.plugins.slam.grid import GridConfig, ProbabilityGrid
 from sojourn.plugins.slam.mapfile import MapError, read_map, write_map
 from sojourn.plugins.slam.scan import Scan
 from sojourn.plugins.slam.slam import Slam2D, SlamConfig
@@ -445,3 +448,77 @@ def test_slam_run_on_a_bag_names_the_topics_it_has(tmp_path):
     assert "/scan (sensor_msgs/msg/LaserScan)" in run.stdout and "/odom (nav_msgs/msg/Odometry)" in run.stdout
     run = sojourn("slam", "run", str(bag), "-o", str(tmp_path / "out"), "--odom", "/scan")
     assert run.returncode == 1 and "is sensor_msgs/msg/LaserScan, not" in run.stdout
+
+
+def test_a_grazing_beam_leaves_the_wall_ahead_of_its_end_occupied():
+    # A wall along y = 1 seen first head-on, then by a beam grazing it at 3°: the grazing beam
+    # crosses the wall's own cells before the one it ends in; within hit_margin of its end they
+    # are not freed (with no margin they are, and the wall erodes ahead of the scanner).
+    wall = np.column_stack([np.arange(0.0, 6.0, 0.02), np.full(300, 1.0 + 0.013)])
+    graze_end = np.array([[4.0 + 0.013, 1.013]])
+    for margin, eroded in ((0.2, False), (0.0, True)):
+        grid = ProbabilityGrid(GridConfig(hit_margin=margin))
+        for x in np.arange(0.0, 6.0, 0.5):
+            grid.insert(np.array([x, 0.0]), wall[np.abs(wall[:, 0] - x) < 0.3])
+        on_wall = np.array([[graze_end[0, 0] - 0.12, 1.013]])                  # 0.12 m short of the end
+
+        def p():
+            r, c = grid.cells(on_wall)[0]
+            return grid.probability()[r, c]
+
+        before = p()
+        origin = graze_end[0] - 19.0 * np.array([math.cos(math.radians(3)), math.sin(math.radians(3))])
+        grid.insert(origin, graze_end)
+        after = p()
+        assert before > 0.6 and (after < before - 0.01) == eroded, (margin, before, after)
+
+
+def _match_along_corridor(margin: float, at: int) -> float:
+    """Build a submap from 25 scans at their true poses along office()'s corridor, match the next
+    scan from its true pose with no pull towards it: how far along the corridor the match moves."""
+    from sojourn.plugins.slam.matching import LocalMatchConfig, MatchField, refine, transform
+
+    world, path, truth, _ = office_loop(0)
+    rng = np.random.default_rng(at)
+    cfg = SlamConfig()
+    grid = ProbabilityGrid(GridConfig(hit_margin=margin))
+
+    def scan(k):
+        return Scan.from_ranges(scan_at(world, path[k], rng, mount=MOUNT, sigma=0.01), BEAMS, cfg.scan, MOUNT)
+
+    for k in range(at, at + 100, 4):
+        s = scan(k)
+        grid.insert(transform(truth[k], s.origin[None])[0], transform(truth[k], s.hits), transform(truth[k], s.misses))
+    k = at + 104
+    free = LocalMatchConfig(translation_weight=0, rotation_weight=0)
+    pose, _ = refine(MatchField(grid, 1.0), scan(k).hits, truth[k], truth[k], free)
+    return float(np.dot(pose[:2] - truth[k, :2], [math.cos(truth[k, 2]), math.sin(truth[k, 2])]))
+
+
+def test_matches_along_a_corridor_are_pulled_less_short_with_the_hit_margin():
+    # Without the hit margin the walls ahead erode and a match comes about 1 cm short of the truth
+    # on average (up to 6 cm): along a corridor the matches then shrink the map as a short odometry
+    # would. The margin halves it (20 places round the loop).
+    places = range(0, 2000, 100)
+    with_margin = np.array([_match_along_corridor(0.2, at) for at in places])
+    without = np.array([_match_along_corridor(0.0, at) for at in places])
+    assert without.mean() < -0.007, without
+    assert abs(with_margin.mean()) < 0.6 * abs(without.mean()), (with_margin.mean(), without.mean())
+    assert np.abs(with_margin).mean() < 0.8 * np.abs(without).mean()
+
+
+def test_a_biased_odometry_round_an_office_loop_keeps_the_walls_straight():
+    # office(): a 102 m loop of corridor; the odometry's heading drifts 0.3°/m and its distance is
+    # 3 % long (the issue's case). The SLAM's long walls stay within a few cm of a line over 30 m,
+    # the trajectory within decimetres of the truth where the odometry ends metres off.
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("slam_bending", Path_(__file__).parents[1] / "bench" / "slam_bending.py")
+    bending = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bending)
+    row = bending.score(SlamConfig(), 0, 0.3, 1.03)
+    _, _, truth, _ = office_loop(0)
+    odom = drifting_odometry(truth, math.radians(0.3), 1.03)
+    assert np.hypot(*(odom[-1, :2] - truth[-1, :2])) > 5.0
+    assert row["loops"] >= 1
+    assert row["wall"] < 0.035, row
+    assert row["mean"] < 0.3 and row["aligned"] < 0.2, row

@@ -29,6 +29,14 @@ class GridConfig(Settings):
                                     "whose beam passes through it")
     min_probability: float = Field(0.12, gt=0, lt=0.5, description="clamp: a cell never gets surer of being free")
     max_probability: float = Field(0.97, gt=0.5, lt=1, description="clamp: a cell never gets surer of being occupied")
+    hit_margin: float = Field(0.0, ge=0, description="the last m of a beam before its return is not marked free. "
+                              "A beam grazing a wall crosses the wall's own cells before the one it ends in; "
+                              "marking those free erodes the wall ahead of the scanner, and later scans then "
+                              "match about 1 cm short on average along a corridor (bench/slam_bending.py, "
+                              "tests/test_slam.py); 0.2 halves that, and brings a rock field's drift down "
+                              "(navigate_lidar.yaml). It is 0 by default because sparse short-range scans (the "
+                              "depth camera's) match worse with it: their few returns are near and the cells "
+                              "the margin leaves unknown are a large part of what they see")
 
 
 def _logit(p: float) -> float:
@@ -79,12 +87,18 @@ class ProbabilityGrid:
     # -- updates -------------------------------------------------------------------------------
     def insert(self, origin: np.ndarray, hits: np.ndarray, misses_to: np.ndarray | None = None) -> None:
         """One scan from sensor position ``origin`` (2,): beams ending at ``hits`` (N×2) mark their
-        end cell occupied and the cells before it free; ``misses_to`` (M×2) are the far ends of
+        end cell occupied and the cells before it free, up to ``hit_margin`` short of it; ``misses_to`` (M×2) are the far ends of
         beams with no return, whose cells are all free. Each cell is updated at most once."""
-        ends = hits if misses_to is None or len(misses_to) == 0 else np.vstack([hits, misses_to])
-        if len(ends) == 0:
+        if len(hits) == 0 and (misses_to is None or len(misses_to) == 0):
             return
-        self._cover(np.minimum(ends.min(0), origin), np.maximum(ends.max(0), origin))
+        free_to = hits
+        if self.config.hit_margin > 0 and len(hits):
+            d = hits - origin
+            r = np.hypot(d[:, 0], d[:, 1])
+            free_to = origin + d * (np.maximum(r - self.config.hit_margin, 0) / np.maximum(r, 1e-9))[:, None]
+        ends = free_to if misses_to is None or len(misses_to) == 0 else np.vstack([free_to, misses_to])
+        reach = np.vstack([hits, ends, origin[None]])
+        self._cover(reach.min(0), reach.max(0))
         h, w = self.shape
         free = self._traverse(origin, ends)
         hit_cells = self.cells(hits)
