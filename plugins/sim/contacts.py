@@ -51,7 +51,7 @@ class Collision(Message):
     WHEEL: ClassVar[str] = WHEEL
 
     header: Header = Field(default_factory=Header, description="stamp: sim time of this report; frame_id: the world")
-    link: str = Field(description="the rover's link in contact: base_link, solar_panel, sensor_mount, "
+    link: str = Field(description="the rover's link in contact: base_link, solar_panel, sensor_mount, bogie_left, "
                                   "wheel_link_front_left, ...")
     obstacle: str = Field(description="what it touches: a mars_world mesh name (ground, medium_12, ...)")
     kind: Literal["body", "wheel"] = Field(description="'body': a link other than a wheel touches anything, "

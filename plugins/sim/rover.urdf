@@ -51,6 +51,7 @@
       <inertia ixx="4.33333e-05" ixy="0" ixz="0" iyy="0.00228333" iyz="0" izz="0.00226667"/>
     </inertial>
     <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><box size="0.26 0.02 0.03"/></geometry></visual>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><box size="0.26 0.02 0.03"/></geometry></collision>
   </link>
   <joint name="bogie_left_joint" type="revolute">
     <parent link="base_link"/>
@@ -145,6 +146,7 @@
       <inertia ixx="4.33333e-05" ixy="0" ixz="0" iyy="0.00228333" iyz="0" izz="0.00226667"/>
     </inertial>
     <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><box size="0.26 0.02 0.03"/></geometry></visual>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><box size="0.26 0.02 0.03"/></geometry></collision>
   </link>
   <joint name="bogie_right_joint" type="revolute">
     <parent link="base_link"/>
