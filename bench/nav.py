@@ -15,7 +15,8 @@ driven, its ratio to the shortest collision-free path between the same true star
 the same clearance (A* on the rock outlines and slopes from the meshes, inflated by the rover's
 radius, smoothed),
 the arrival error (the SLAM's estimate against the truth when the goal ended), the least clearance
-to a rock along the way, and the mean speed against the commanded one.
+to a rock along the way, and the mean speed against the commanded one: over the goal's whole time,
+and over its time in the phase "driving" (without the turns on the spot, recoveries and waits).
 """
 
 from __future__ import annotations
@@ -133,7 +134,8 @@ def score(name: str, world: TrueWorld, rec: Path, speed: float, picture: Path | 
                      "time_s": r.time_s, "path_m": r.path_m, "shortest_m": shortest,
                      "ratio": r.path_m / shortest if r.state == "succeeded" and shortest > 1.0 else math.nan,
                      "arrival_m": r.arrival_error_m, "miss_m": r.miss_m, "clearance_m": clearance,
-                     "speed_ratio": r.mean_speed / speed, "recoveries": r.recoveries, "reason": r.reason})
+                     "speed_ratio": r.mean_speed / speed, "driving_ratio": r.driving_speed / speed,
+                     "recoveries": r.recoveries, "reason": r.reason})
     if picture is not None:
         run.plot(picture, world=str(world_path(name)), results=results)
     return rows
@@ -141,18 +143,20 @@ def score(name: str, world: TrueWorld, rec: Path, speed: float, picture: Path | 
 
 def table(rows: list[dict]) -> str:
     head = ("| world | goal | outcome | collisions | time [s] | path [m] | shortest [m] | ratio | arrival error [m] | "
-            "truth to goal [m] | least clearance [m] | speed / commanded | recoveries |\n"
-            "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+            "truth to goal [m] | least clearance [m] | speed / commanded | while driving | recoveries |\n"
+            "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     lines = [head] + [f"| {r['world']} | {r['goal']} | {r['outcome']} | {r['collisions']} | {r['time_s']:.0f} | "
                       f"{r['path_m']:.1f} | {r['shortest_m']:.1f} | {r['ratio']:.2f} | {r['arrival_m']:.3f} | "
-                      f"{r['miss_m']:.2f} | {r['clearance_m']:.2f} | {r['speed_ratio']:.2f} | {r['recoveries']} |"
+                      f"{r['miss_m']:.2f} | {r['clearance_m']:.2f} | {r['speed_ratio']:.2f} | {r['driving_ratio']:.2f} | "
+                      f"{r['recoveries']} |"
                       for r in rows]
     return "\n".join(lines)
 
 
 def summary(rows: list[dict], densities: dict[str, float]) -> str:
     lines = ["| world | k | legs | success | collisions | median ratio | arrival error mean / max [m] | "
-             "least clearance [m] | speed / commanded (reached) |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "least clearance [m] | speed / commanded (reached) | while driving |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for name in dict.fromkeys(r["world"] for r in rows):
         rs = [r for r in rows if r["world"] == name]
         ok = [r for r in rs if r["outcome"] == "succeeded"]
@@ -160,7 +164,8 @@ def summary(rows: list[dict], densities: dict[str, float]) -> str:
         lines.append(f"| {name} | {densities[name]:.2f} | {len(rs)} | {len(ok)}/{len(rs)} | "
                      f"{sum(r['collisions'] for r in rs)} | {np.nanmedian([r['ratio'] for r in ok]) if ok else math.nan:.2f} | "
                      f"{np.nanmean(arr):.3f} / {np.nanmax(arr):.3f} | {min(r['clearance_m'] for r in rs):.2f} | "
-                     f"{np.mean([r['speed_ratio'] for r in ok]) if ok else math.nan:.2f} |")
+                     f"{np.mean([r['speed_ratio'] for r in ok]) if ok else math.nan:.2f} | "
+                     f"{np.mean([r['driving_ratio'] for r in ok]) if ok else math.nan:.2f} |")
     return "\n".join(lines)
 
 

@@ -93,7 +93,7 @@ def score(config: SlamConfig, seed: int, bias: float, scale: float) -> dict:
     grid = slam.build_map()
     h = CORRIDOR / 2
     walls = [wall_deviation(grid, building, y) for y in (h, WIDTH - h)]     # the block's two long walls
-    return {"seed": seed, "loops": slam.stats.loop_closures, "nodes": len(slam.nodes), "mean": err.mean(),
+    return {"seed": seed, "first": poses[0], "loops": slam.stats.loop_closures, "nodes": len(slam.nodes), "mean": err.mean(),
             "max": err.max(), "aligned": aligned.mean(), "wall": max(walls), "heading_end":
             math.degrees(abs(math.remainder(poses[-1, 2] - truth[-1, 2], math.tau))), "time": wall}
 

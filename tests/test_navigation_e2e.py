@@ -56,6 +56,8 @@ def test_a_goal_behind_a_rock_is_reached_without_a_collision_on_the_slams_pose(t
     gap = np.hypot(*(nav.truth.positions[:, :2] - rock_xy).T).min() - ROCK[2] / 2
     assert gap > 0.2, f"passed {gap:.2f} m from the rock's edge"
     assert goal.path_m > 6.0 + 0.1
+    # The time spent driving, from the status's phases: most of the goal's, never more.
+    assert 0.5 * goal.time_s < goal.driving_s <= goal.time_s and goal.driving_speed >= goal.mean_speed
     body = [c for c in nav.collisions if c[3] == "body"]
     assert not body, body
 

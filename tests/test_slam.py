@@ -517,6 +517,9 @@ def test_a_biased_odometry_round_an_office_loop_keeps_the_walls_straight():
     spec.loader.exec_module(bending)
     row = bending.score(SlamConfig(), 0, 0.3, 1.03)
     _, _, truth, _ = office_loop(0)
+    # The first node is the map's origin and stays there through the loop closures (issue 14's
+    # "turns about its start" is an early heading error carried round, not the origin moving).
+    assert np.allclose(row["first"], truth[0], atol=1e-4), (row["first"], truth[0])
     odom = drifting_odometry(truth, math.radians(0.3), 1.03)
     assert np.hypot(*(odom[-1, :2] - truth[-1, :2])) > 5.0
     assert row["loops"] >= 1

@@ -37,6 +37,7 @@ class GoalResult:
     miss_m: float = math.nan                # truth's distance from the goal at the end
     collisions: int = 0                     # body contact episodes (the chassis on a rock or the ground)
     recoveries: int = 0
+    driving_s: float = 0.0                  # time in the phase "driving" (not turning on the spot, recovering, ...)
 
     @property
     def time_s(self) -> float:
@@ -45,6 +46,12 @@ class GoalResult:
     @property
     def mean_speed(self) -> float:
         return self.path_m / self.time_s if self.time_s > 0 else 0.0
+
+    @property
+    def driving_speed(self) -> float:
+        """The path over the time spent driving: the speed along the plan, without the turns on the
+        spot (which move the rover's centre by little), the recoveries and the waits."""
+        return self.path_m / self.driving_s if self.driving_s > 0 else 0.0
 
     def line(self) -> str:
         return (f"| {self.goal_id} | ({self.goal[0]:.1f}, {self.goal[1]:.1f}) | {self.state} | {self.time_s:.1f} s | "
@@ -118,14 +125,21 @@ class NavRun:
     def goals(self) -> list[GoalResult]:
         """One result per goal that ended, in order of arrival."""
         started: dict[str, int] = {}
+        driving: dict[str, float] = {}
         out: list[GoalResult] = []
+        previous = None
         for st in self.statuses:
             if st.goal_id and st.goal_id not in started:
                 started[st.goal_id] = st.header.stamp
+            if previous is not None and previous.state == "active" and previous.phase == "driving":
+                driving[previous.goal_id] = (driving.get(previous.goal_id, 0.0)
+                                             + (st.header.stamp - previous.header.stamp) / 1e9)
+            previous = st
             if st.state in ("succeeded", "failed", "cancelled") and st.goal_id not in {g.goal_id for g in out}:
                 g = st.goal.pose
                 out.append(GoalResult(st.goal_id, (g.position.x, g.position.y, g.orientation.yaw()), st.state,
-                                      st.reason, started[st.goal_id], st.header.stamp, recoveries=st.recoveries))
+                                      st.reason, started[st.goal_id], st.header.stamp, recoveries=st.recoveries,
+                                      driving_s=driving.get(st.goal_id, 0.0)))
         for r in out:
             self._score(r)
         return out
