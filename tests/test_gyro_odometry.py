@@ -256,7 +256,10 @@ def test_a_turn_on_the_spot_on_a_slope_counts_in_full():
 
     tilt = np.radians(32.0)
     slope = Rotation.from_euler("y", tilt)                          # the ground's normal tilted 32°
-    gyro = GyroHeading(GyroConfig(bias_sigma=0, up_time_constant_s=0.05))
+    # The default vertical's filter. From the accelerometer alone, low-passed over 1 s, the tilt lags
+    # the turn (0.8° too much here, 6.5° lost in nav_sparse's turn on the crater's wall, where the
+    # rover also bounced); turned by the gyro, the vertical keeps up.
+    gyro = GyroHeading(GyroConfig(bias_sigma=0))
     rate, hz, seconds = np.radians(25.0), 200, 7.2                 # 180° about the body's z
     t = 0
     for i in range(round(seconds * hz) + 1):
@@ -267,4 +270,4 @@ def test_a_turn_on_the_spot_on_a_slope_counts_in_full():
     yaw_truth = np.unwrap([0.0, body.as_euler("ZYX")[0]])[1]
     h_end = gyro._at(t - S // hz)[0]                               # the heading integrated since the start
     start_yaw = slope.as_euler("ZYX")[0]
-    assert abs((h_end - (yaw_truth - start_yaw) + np.pi) % (2 * np.pi) - np.pi) < np.radians(1.5), np.degrees(h_end)
+    assert abs((h_end - (yaw_truth - start_yaw) + np.pi) % (2 * np.pi) - np.pi) < np.radians(0.2), np.degrees(h_end)

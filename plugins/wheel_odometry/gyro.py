@@ -7,8 +7,12 @@ error then grows the position error with every metre driven. Rovers have long ta
 from a gyro and the distance from the wheels (Sojourner's rate gyro, MER's IMU: Matthies et al. 1995;
 Maimone et al. 2007).
 
-* Vertical: the accelerometer's specific force, low-passed (``up_time_constant_s``), gives the
-  up direction in the body frame, so roll φ and pitch θ; the heading rate is the ZYX Euler yaw
+* Vertical: the up direction in the body frame is turned by the gyro at every sample and pulled
+  towards the accelerometer's specific force (a complementary filter, ``up_time_constant_s``), so
+  roll φ and pitch θ; the accelerometer alone, low-passed, lags a turn on a slope (roll and pitch
+  trade as the rover turns, and the low-passed vertical trails them: replaying nav_sparse's
+  recorded IMU, the turns on the crater's 32° wall lost 6.5° that way and lose 0.5° now). The
+  heading rate is the ZYX Euler yaw
   rate ψ̇ = (ω_y sin φ + ω_z cos φ) / cos θ, the yaw that a planar odometry carries. (The rate about
   the vertical, ω · up, is the same while roll and pitch hold, but a turn on the spot on a slope
   turns about the slope's normal, roll and pitch trading as it goes, and ω · up gives cos(tilt) of
@@ -44,7 +48,8 @@ class GyroConfig(BaseModel):
     bias_sigma: float = Field(1.0 * _DEG_PER_H, ge=0, description="σ of the unknown turn-on bias, rad/s")
     bias_window_s: float = Field(600.0, gt=0, description="still time the bias estimate remembers (the bias "
                                                           "wanders), s")
-    up_time_constant_s: float = Field(1.0, gt=0, description="low-pass of the accelerometer for the vertical, s")
+    up_time_constant_s: float = Field(1.0, gt=0, description="how fast the accelerometer pulls the vertical (turned "
+                                      "by the gyro between samples) towards its own, s")
     history_s: float = Field(5.0, gt=0, description="IMU samples kept for interpolation, s")
     still_max_rate: float = Field(math.radians(0.2), gt=0, description="rad/s about the vertical: a rover whose "
                                   "wheels are stopped but whose gyro turns faster than this is sliding (on a "
@@ -86,9 +91,10 @@ class GyroHeading:
         if stamp_ns == t0:
             return False
         dt = (stamp_ns - t0) / 1e9
+        w = rate - self.bias
+        self._turn_up(w, dt)
         self._set_up(force, min(1.0, dt / self.config.up_time_constant_s))
         roll, pitch = self.tilt()
-        w = rate - self.bias
         # cos θ ≥ 0 here (the pitch comes from atan2 with a non-negative second argument); a rover
         # on its side (θ → 90°) has no heading to speak of, so the division is bounded there.
         heading += float((w[1] * math.sin(roll) + w[2] * math.cos(roll)) / max(math.cos(pitch), 1e-3)) * dt
@@ -96,6 +102,16 @@ class GyroHeading:
         while self._history and self._history[0][0] < stamp_ns - self.config.history_s * 1e9:
             self._history.popleft()
         return True
+
+    def _turn_up(self, w: np.ndarray, dt: float) -> None:
+        """The vertical as the body turns: a fixed direction seen from a body turning at ω turns
+        at −ω (Rodrigues, exact for a constant rate over the interval)."""
+        angle = float(np.linalg.norm(w)) * dt
+        if angle == 0:
+            return
+        k = -w / np.linalg.norm(w)
+        u = self.up
+        self.up = u * math.cos(angle) + np.cross(k, u) * math.sin(angle) + k * np.dot(k, u) * (1 - math.cos(angle))
 
     def _set_up(self, force: np.ndarray, weight: float) -> None:
         n = np.linalg.norm(force)
