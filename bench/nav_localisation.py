@@ -40,8 +40,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("recordings", nargs="+", type=Path)
     ap.add_argument("--variant", action="append", default=[], metavar="NAME=K=V[,K=V]")
+    ap.add_argument("--no-defaults", action="store_true", help="only navigate_lidar's setting and the --variant ones")
     a = ap.parse_args()
-    variants = dict(VARIANTS)
+    variants = {"navigate_lidar": []} if a.no_defaults else dict(VARIANTS)
     for v in a.variant:
         name, _, sets = v.partition("=")
         variants[name] = sets.split(",")

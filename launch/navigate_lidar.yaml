@@ -37,8 +37,8 @@ plugins:
       # The wheels' distance is a few % long (slip, a radius off): the scale is learnt from the
       # matches where the rocks pin the travel and shortens the steps where they do not.
       # A beam's last 0.2 m is not marked free: beams grazing a rock's flank would otherwise erode
-      # it ahead of the rover and the matches come short (offline on bench_nav's nav_moderate
-      # recording: mean error at the goals 0.369 → 0.255 m).
+      # it ahead of the rover and the matches come short (the mechanism: docs/plugins.md; offline on
+      # two nav_moderate recordings the mean error at the goals went 0.369 → 0.255 and 0.326 → 0.341 m).
       slam: {local: {refine_towards: odometry, rotation_weight: 200, translation_weight: 5,
                      prior_distance_weight: 1.0},
              odometry_scale: {estimate: true},
