@@ -33,8 +33,9 @@ class GridConfig(Settings):
                               "A beam grazing a wall crosses the wall's own cells before the one it ends in; "
                               "marking those free erodes the wall ahead of the scanner, and later scans then "
                               "match about 1 cm short on average along a corridor (bench/slam_bending.py, "
-                              "tests/test_slam.py); 0.2 halves that, and brings a rock field's drift down "
-                              "(navigate_lidar.yaml). It is 0 by default because sparse short-range scans (the "
+                              "tests/test_slam.py); 0.2 halves that (in a rock field the effect is within a "
+                              "drive's spread; navigate_lidar.yaml sets it). It is 0 by default because sparse "
+                              "short-range scans (the "
                               "depth camera's) match worse with it: their few returns are near and the cells "
                               "the margin leaves unknown are a large part of what they see")
 
@@ -87,8 +88,9 @@ class ProbabilityGrid:
     # -- updates -------------------------------------------------------------------------------
     def insert(self, origin: np.ndarray, hits: np.ndarray, misses_to: np.ndarray | None = None) -> None:
         """One scan from sensor position ``origin`` (2,): beams ending at ``hits`` (N×2) mark their
-        end cell occupied and the cells before it free, up to ``hit_margin`` short of it; ``misses_to`` (M×2) are the far ends of
-        beams with no return, whose cells are all free. Each cell is updated at most once."""
+        end cell occupied and the cells before it free, up to ``hit_margin`` short of it; ``misses_to``
+        (M×2) are the far ends of beams with no return, whose cells are all free. Each cell is updated
+        at most once."""
         if len(hits) == 0 and (misses_to is None or len(misses_to) == 0):
             return
         free_to = hits
