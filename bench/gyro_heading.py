@@ -18,6 +18,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
+def turned(samples: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The yaw of (stamp, yaw) samples at the stamps ``t``, unwrapped, less its value at t[0]."""
+    yaw = np.unwrap(samples[:, 1])
+    return np.interp(t, samples[:, 0], yaw) - np.interp(t[0], samples[:, 0], yaw)
+
+
 def main() -> int:
     from sojourn.core.recording import read_messages
     from sojourn.plugins.wheel_odometry.gyro import GyroConfig, GyroHeading
@@ -43,15 +49,10 @@ def main() -> int:
     heading = np.empty(len(imu))
     for k, r in enumerate(imu):
         gyro.add(int(r[0]), r[1:4], r[4:7])
-        heading[k] = gyro._history[-1][1]
+        heading[k] = gyro.heading
     t = imu[:, 0]
-    yaw = np.unwrap(truth[:, 1])
-    true_turn = np.interp(t, truth[:, 0], yaw) - np.interp(t[0], truth[:, 0], yaw)
-    recorded = None
-    if odom:
-        o = np.array(odom)
-        oy = np.unwrap(o[:, 1])
-        recorded = np.interp(t, o[:, 0], oy) - np.interp(t[0], o[:, 0], oy)
+    true_turn = turned(truth, t)
+    recorded = turned(np.array(odom), t) if odom else None
     print(f"{'sim s':>7} {'truth turned [°]':>17} {'gyro − truth [°]':>17} {'recorded odom − truth [°]':>26}")
     step = max(1, int(np.searchsorted(t, t[0] + a.every * 1e9)))
     for k in list(range(0, len(t), step)) + [len(t) - 1]:

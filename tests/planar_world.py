@@ -79,8 +79,13 @@ def pillar_field(seed: int, pillars: int, max_radius: float = 0.35) -> World:
     return world
 
 
-def office(seed: int = 0, length: float = 40.0, width: float = 12.0, corridor: float = 2.0,
-           room: float = 5.0, door: float = 1.0) -> World:
+#: office()'s defaults: the corridor's centre line, a rounded rectangle (x0, y0, x1, y1, corner radius),
+#: and its width.
+OFFICE_BOX, OFFICE_CORRIDOR = (0.0, 0.0, 40.0, 12.0, 1.0), 2.0
+
+
+def office(seed: int = 0, length: float = OFFICE_BOX[2], width: float = OFFICE_BOX[3],
+           corridor: float = OFFICE_CORRIDOR, room: float = 5.0, door: float = 1.0) -> World:
     """An office floor: a ring corridor ``corridor`` m wide whose centre line is the rectangle
     (0, 0)–(length, width), rooms ``room`` m deep along both long sides, each with a doorway onto the
     corridor at a seeded place, and a few seeded pieces of furniture (round) in the rooms. The
@@ -117,10 +122,6 @@ def office(seed: int = 0, length: float = 40.0, width: float = 12.0, corridor: f
     return world
 
 
-#: office()'s defaults: the corridor's centre line, a rounded rectangle (x0, y0, x1, y1, corner radius).
-OFFICE_BOX = (0.0, 0.0, 40.0, 12.0, 1.0)
-
-
 def office_loop(seed: int, laps: float = 1.05, step: float = 0.05):
     """office(seed) and a drive round its corridor (a pose every ``step`` m, a little over a lap so
     the loop closes): the path in the building's frame, the truth in the map frame, and the
@@ -134,6 +135,66 @@ def office_loop(seed: int, laps: float = 1.05, step: float = 0.05):
     at = np.array([*rng.uniform(0, 0.05, 2), rng.uniform(-math.pi, math.pi)])
     building = compose(at, between(path[0], np.zeros(3)))
     return office(seed), path, np.array([compose(building, p) for p in path]), building
+
+
+def office_slam(config, seed: int, bias_deg_per_m: float, scale: float, max_range: float = 30.0) -> dict:
+    """``Slam2D(config)`` driven round office_loop(seed) with an odometry whose heading drifts
+    ``bias_deg_per_m`` and whose distance is ``scale`` long, scored (bench/slam_bending.py's figures):
+    loop closures, the trajectory's error in the start frame (mean, max) and after an SE(2) fit, the
+    first node's pose, the final heading error (degrees) and the two long walls' largest deviation
+    from a line over their central 30 m (``wall_deviation``); ``time`` is the SLAM's wall time, s."""
+    import time
+
+    from sojourn.plugins.evaluator.metrics import align_se2
+    from sojourn.plugins.slam.scan import Scan
+    from sojourn.plugins.slam.slam import Slam2D
+
+    world, path, truth, building = office_loop(seed)
+    rng = np.random.default_rng(seed)
+    odom = drifting_odometry(truth, math.radians(bias_deg_per_m), scale)
+    slam = Slam2D(config)
+    mount = np.array([0.2, 0.0, 0.0])
+    t = time.perf_counter()
+    for i, (p, o) in enumerate(zip(path, odom)):
+        ranges = scan_at(world, p, rng, mount=mount, sigma=0.01, max_range=max_range)
+        slam.add_scan(i * 100_000_000, Scan.from_ranges(ranges, BEAMS, slam.config.scan, mount), o)
+    wall_s = time.perf_counter() - t
+    stamps, poses = slam.trajectory()
+    truth = truth[(stamps // 100_000_000).astype(int)]
+    err = np.hypot(*(poses[:, :2] - truth[:, :2]).T)
+    aligned = np.hypot(*(align_se2(poses[:, :2], truth[:, :2]).apply(poses[:, :2]) - truth[:, :2]).T)
+    grid = slam.build_map()
+    half = OFFICE_CORRIDOR / 2
+    walls = [wall_deviation(grid, building, y) for y in (half, OFFICE_BOX[3] - half)]
+    return {"seed": seed, "first": poses[0], "loops": slam.stats.loop_closures, "nodes": len(slam.nodes),
+            "mean": err.mean(), "max": err.max(), "aligned": aligned.mean(), "wall": max(walls),
+            "heading_end": math.degrees(abs(math.remainder(poses[-1, 2] - truth[-1, 2], math.tau))), "time": wall_s}
+
+
+def wall_deviation(grid, building: np.ndarray, y_wall: float, band: float = 0.6, bin_m: float = 0.5) -> float:
+    """The largest deviation (m) of one of office()'s long walls from a straight line in a map: the
+    map's occupied cells taken into the building's frame (``building``: its pose in the map), where
+    the wall is y = ``y_wall``; per bin along its central 30 m, the occupancy-weighted mean y of the
+    occupied cells within ``band``. NaN if the wall is missing from a fifth of the bins."""
+    lo_x, hi_x = OFFICE_BOX[2] / 2 - 15, OFFICE_BOX[2] / 2 + 15
+    rows, cols = np.nonzero(grid.logodds > 0.5)
+    xy = grid.origin + (np.column_stack([cols, rows]) + 0.5) * grid.res
+    c, s = math.cos(building[2]), math.sin(building[2])
+    xy = (xy - building[:2]) @ np.array([[c, -s], [s, c]])
+    w = grid.logodds[rows, cols]
+    keep = (np.abs(xy[:, 1] - y_wall) < band) & (xy[:, 0] >= lo_x) & (xy[:, 0] <= hi_x)
+    xy, w = xy[keep], w[keep]
+    edges = np.arange(lo_x, hi_x + 1e-9, bin_m)
+    centres, ys = [], []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        m = (xy[:, 0] >= lo) & (xy[:, 0] < hi)
+        if m.sum() >= 3:
+            centres.append(xy[m, 0] @ w[m] / w[m].sum())
+            ys.append(xy[m, 1] @ w[m] / w[m].sum())
+    if len(centres) < 0.8 * (len(edges) - 1):
+        return math.nan
+    fit = np.polyfit(centres, ys, 1)
+    return float(np.max(np.abs(np.polyval(fit, centres) - ys)))
 
 
 def loop_path(n: int, laps: float = 1.0, box: tuple = (0.0, 0.0, 16.0, 8.0, 1.5)) -> np.ndarray:

@@ -268,6 +268,6 @@ def test_a_turn_on_the_spot_on_a_slope_counts_in_full():
         assert gyro.add(t, (0, 0, rate if i else 0.0), force)
         t += S // hz
     yaw_truth = np.unwrap([0.0, body.as_euler("ZYX")[0]])[1]
-    h_end = gyro._at(t - S // hz)[0]                               # the heading integrated since the start
+    h_end = gyro.heading                                           # the heading integrated since the start
     start_yaw = slope.as_euler("ZYX")[0]
     assert abs((h_end - (yaw_truth - start_yaw) + np.pi) % (2 * np.pi) - np.pi) < np.radians(0.2), np.degrees(h_end)

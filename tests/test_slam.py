@@ -5,15 +5,14 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path as Path_
 
 import numpy as np
 import pytest
 import yaml
 
 from conftest import Collector, launched, sojourn, wait_for
-from planar_world import (BEAMS, World, between, compose, drifting_odometry, loop_path, office_loop, pillar_field,
-                          scan_at)
+from planar_world import (BEAMS, World, between, compose, drifting_odometry, loop_path, office_loop, office_slam,
+                          pillar_field, scan_at)
 from sojourn.core.tf import TfListener
 from sojourn.plugins.slam.grid import GridConfig, ProbabilityGrid
 from sojourn.plugins.slam.mapfile import MapError, read_map, write_map
@@ -511,11 +510,7 @@ def test_a_biased_odometry_round_an_office_loop_keeps_the_walls_straight():
     # office(): a 102 m loop of corridor; the odometry's heading drifts 0.3°/m and its distance is
     # 3 % long (the issue's case). The SLAM's long walls stay within a few cm of a line over 30 m,
     # the trajectory within decimetres of the truth where the odometry ends metres off.
-    import importlib.util
-    spec = importlib.util.spec_from_file_location("slam_bending", Path_(__file__).parents[1] / "bench" / "slam_bending.py")
-    bending = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bending)
-    row = bending.score(SlamConfig(), 0, 0.3, 1.03)
+    row = office_slam(SlamConfig(), 0, 0.3, 1.03)
     _, _, truth, _ = office_loop(0)
     # The first node is the map's origin and stays there through the loop closures (issue 14's
     # "turns about its start" is an early heading error carried round, not the origin moving).

@@ -12,8 +12,8 @@ Maimone et al. 2007).
   roll φ and pitch θ; the accelerometer alone, low-passed, lags a turn on a slope (roll and pitch
   trade as the rover turns, and the low-passed vertical trails them: replaying nav_sparse's
   recorded IMU, the turns on the crater's 32° wall lost 6.5° that way and lose 0.5° now). The
-  heading rate is the ZYX Euler yaw
-  rate ψ̇ = (ω_y sin φ + ω_z cos φ) / cos θ, the yaw that a planar odometry carries. (The rate about
+  heading rate is the ZYX Euler yaw rate ψ̇ = (ω_y sin φ + ω_z cos φ) / cos θ, the yaw that a planar
+  odometry carries. (The rate about
   the vertical, ω · up, is the same while roll and pitch hold, but a turn on the spot on a slope
   turns about the slope's normal, roll and pitch trading as it goes, and ω · up gives cos(tilt) of
   it: 153° of 180° on a 32° slope; 28° lost in one turn on the crater's wall in the navigation
@@ -74,6 +74,11 @@ class GyroHeading:
     def latest(self) -> int | None:
         return self._history[-1][0] if self._history else None
 
+    @property
+    def heading(self) -> float:
+        """The heading integrated since the first sample, at the latest one (rad; 0 before any)."""
+        return self._history[-1][1] if self._history else 0.0
+
     def add(self, stamp_ns: int, rate: np.ndarray, force: np.ndarray) -> bool:
         """One sample: the mean rate (rad/s) and specific force (m/s²) over the interval ending at
         ``stamp_ns``. False (ignored) at the last sample's stamp or when not finite; a stamp before
@@ -106,11 +111,10 @@ class GyroHeading:
     def _turn_up(self, w: np.ndarray, dt: float) -> None:
         """The vertical as the body turns: a fixed direction seen from a body turning at ω turns
         at −ω (Rodrigues, exact for a constant rate over the interval)."""
-        angle = float(np.linalg.norm(w)) * dt
-        if angle == 0:
+        speed = float(np.linalg.norm(w))
+        if speed == 0:
             return
-        k = -w / np.linalg.norm(w)
-        u = self.up
+        angle, k, u = speed * dt, -w / speed, self.up
         self.up = u * math.cos(angle) + np.cross(k, u) * math.sin(angle) + k * np.dot(k, u) * (1 - math.cos(angle))
 
     def _set_up(self, force: np.ndarray, weight: float) -> None:
