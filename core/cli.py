@@ -370,12 +370,20 @@ def cmd_tf(a: argparse.Namespace) -> int:
 
 # -- recordings ------------------------------------------------------------------------------
 
+def _encoding_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--encoding", choices=["protobuf", "json"], default="protobuf",
+                   help="how the types with a Foxglove schema are written (default protobuf: arrays as raw bytes)")
+    p.add_argument("--compression", choices=["lz4", "zstd", "none"], default="lz4",
+                   help="chunk compression (default lz4: fast to read; zstd: smaller)")
+
+
 def cmd_record(a: argparse.Namespace) -> int:
     from sojourn.core import recording
     try:
         keys = [k if a.absolute else bus.resolve_key(a.namespace, k) for k in a.keys]
         with _session(a) as s:
-            result = recording.record(s, keys, a.output, duration_s=a.for_s)
+            result = recording.record(s, keys, a.output, duration_s=a.for_s, encoding=a.encoding,
+                                      compression=a.compression)
     except (recording.RecordingError, ValueError, OSError) as e:
         return _fail(str(e), 1)
     print(f"wrote {a.output}: {result}")
@@ -393,6 +401,20 @@ def cmd_replay(a: argparse.Namespace) -> int:
     except (recording.RecordingError, ValueError) as e:
         return _fail(str(e), 1)
     print(f"replayed {a.file}: {result}")
+    return 0
+
+
+def cmd_convert(a: argparse.Namespace) -> int:
+    from sojourn.core import recording
+    if not Path(a.file).exists():
+        return _fail(f"no such file {a.file}")
+    try:
+        result = recording.convert(a.file, a.output, a.encoding, a.compression)
+    except (recording.RecordingError, ValueError) as e:
+        return _fail(str(e), 1)
+    print(f"wrote {a.output} ({a.encoding}): {result['converted']} messages converted, {result['copied']} copied as "
+          f"they were" + (" (the source ends without a footer: read up to its last complete chunk)"
+                          if result["truncated"] else ""))
     return 0
 
 
@@ -508,6 +530,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     rec.add_argument("-o", "--output", required=True)
     rec.add_argument("--for", dest="for_s", type=float, metavar="SECONDS")
     rec.add_argument("--absolute", action="store_true", help="keys are full key expressions")
+    _encoding_args(rec)
     _bus_args(rec)
     rec.set_defaults(func=cmd_record)
 
@@ -522,6 +545,12 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     rp.add_argument("--remap-namespace", metavar="OLD=NEW")
     _bus_args(rp, namespace=False)
     rp.set_defaults(func=cmd_replay)
+
+    cv = sub.add_parser("convert", help="rewrite a recording with its Foxglove-form messages in another encoding")
+    cv.add_argument("file")
+    cv.add_argument("-o", "--output", required=True)
+    _encoding_args(cv)
+    cv.set_defaults(func=cmd_convert)
 
     i = sub.add_parser("info", help="summarise a recording")
     i.add_argument("file")

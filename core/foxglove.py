@@ -99,12 +99,17 @@ def _le(dtype: np.dtype) -> np.dtype:
     return np.dtype(dtype).newbyteorder("<")
 
 
-def _b64(arr: np.ndarray) -> str:
-    return base64.b64encode(np.ascontiguousarray(arr, dtype=_le(arr.dtype)).tobytes()).decode()
+def _bytes(arr: np.ndarray) -> bytes:
+    return np.ascontiguousarray(arr, dtype=_le(arr.dtype)).tobytes()
 
 
-def _unb64(text: str, dtype: np.dtype) -> np.ndarray:
-    return np.frombuffer(base64.b64decode(text), dtype=_le(dtype)).astype(dtype)  # native, writable
+def _raw(data: bytes | str) -> bytes:
+    """A bytes field as read: raw from a binary record, base64 text from a JSON one."""
+    return data if isinstance(data, (bytes, bytearray, memoryview)) else base64.b64decode(data)
+
+
+def _unbytes(data: bytes | str, dtype: np.dtype) -> np.ndarray:
+    return np.frombuffer(_raw(data), dtype=_le(dtype)).astype(dtype)  # native, writable
 
 
 _IDENTITY = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
@@ -146,12 +151,18 @@ def _cloud_to(m: Any) -> dict:
     for f in fields[3:]:
         packed[f["name"]] = m.fields[f["name"]]
     return {**_header(m.header), "pose": _IDENTITY, "point_stride": stride, "fields": fields,
-            "data": base64.b64encode(packed.tobytes()).decode(), **({EXTRA: {"fields": kept}} if kept else {})}
+            "data": packed.tobytes(), **({EXTRA: {"fields": kept}} if kept else {})}
 
 
 def _cloud_from(d: dict) -> dict:
-    packed = np.frombuffer(base64.b64decode(d["data"]), _packed(d["fields"], d["point_stride"]))
-    points = np.stack([packed[a].astype(np.float32) for a in "xyz"], axis=1).reshape(-1, 3)
+    raw, stride = _raw(d["data"]), d["point_stride"]
+    packed = np.frombuffer(raw, _packed(d["fields"], stride))
+    xyz = [(f["name"], f["offset"], f["type"]) for f in d["fields"][:3]]
+    if xyz == [(a, 4 * i, NUMERIC_TYPES[np.dtype("float32")]) for i, a in enumerate("xyz")]:
+        # As _cloud_to packs them: the first 12 bytes of each point are x, y, z, one strided copy.
+        points = np.frombuffer(raw, np.uint8).reshape(-1, stride)[:, :12].view("<f4").astype(np.float32)
+    else:   # another writer's layout
+        points = np.stack([packed[a].astype(np.float32) for a in "xyz"], axis=1).reshape(-1, 3)
     fields = {f["name"]: packed[f["name"]].astype(NUMERIC_DTYPES[f["type"]])
               for f in d["fields"] if f["name"] not in ("x", "y", "z")}
     return {"header": _unheader(d), "points": points, "fields": {**fields, **d.get(EXTRA, {}).get("fields", {})}}
@@ -159,14 +170,14 @@ def _cloud_from(d: dict) -> dict:
 
 def _image_to(m: Any) -> dict:
     return {**_header(m.header), "width": m.width, "height": m.height, "encoding": m.encoding,
-            "step": m.step, "data": _b64(m.data)}
+            "step": m.step, "data": _bytes(m.data)}
 
 
 def _image_from(d: dict) -> dict:
     dtype, channels = IMAGE_ENCODINGS[d["encoding"]]
     shape = (d["height"], d["width"]) + ((channels,) if channels > 1 else ())
     return {"header": _unheader(d), "width": d["width"], "height": d["height"], "encoding": d["encoding"],
-            "data": _unb64(d["data"], np.dtype(dtype)).reshape(shape)}
+            "data": _unbytes(d["data"], np.dtype(dtype)).reshape(shape)}
 
 
 def _calib_to(m: Any) -> dict:
@@ -199,13 +210,13 @@ def _grid_to(m: Any) -> dict:
     return {**_header(m.header), "pose": m.info.origin.model_dump(), "column_count": m.info.width,
             "cell_size": {"x": res, "y": res}, "row_stride": m.info.width, "cell_stride": 1,
             "fields": [{"name": "occupancy", "offset": 0, "type": NUMERIC_TYPES[np.dtype("int8")]}],
-            "data": _b64(m.data)}
+            "data": _bytes(m.data)}
 
 
 def _grid_from(d: dict) -> dict:
     # info.height is not covered (a zero-width grid's data cannot tell it), so it is under "sojourn".
     height = d[EXTRA]["info"]["height"]
-    return {"header": _unheader(d), "data": _unb64(d["data"], np.dtype("int8")).reshape(height, d["column_count"]),
+    return {"header": _unheader(d), "data": _unbytes(d["data"], np.dtype("int8")).reshape(height, d["column_count"]),
             "info": {"resolution": d["cell_size"]["x"], "width": d["column_count"], "origin": d["pose"]}}
 
 
@@ -401,6 +412,8 @@ def _jsonable(value: Any, ptr: str, meta: dict) -> Any:
             # that reads back to the same float32 once the dtype is restored; half the size.
             value = value.astype(str).astype(np.float64)
         return value.tolist()
+    if isinstance(value, (bytes, bytearray, memoryview)):  # a form's bytes field (image, cloud, grid data)
+        return base64.b64encode(value).decode()
     if isinstance(value, float) and not math.isfinite(value):
         meta.setdefault("$nonfinite", {})[ptr] = _nonfinite_name(value)
         return 0.0

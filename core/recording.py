@@ -1,10 +1,13 @@
 """Recordings: MCAP files that open in the Foxglove app and replay into the same messages.
 
 One MCAP channel per recorded key (and type): channel topic = the full Zenoh key, channel
-metadata ``{"sojourn_type": "sojourn/LaserScan"}``. Messages are JSON in the Foxglove form where
-Foxglove has one (see :mod:`sojourn.core.foxglove`); a payload whose type this process does not
-know, or that fails validation, is kept as its raw wire bytes (message encoding ``sojourn``), so
-nothing received is lost. ``log_time`` is the receive time on the run's clock, ``publish_time``
+metadata ``{"sojourn_type": "sojourn/LaserScan"}``. A type Foxglove has a schema for (LaserScan,
+PointCloud, RawImage, Grid, FrameTransforms, ...) is written in that Foxglove form, as protobuf by
+default (:mod:`sojourn.core.foxglove_protobuf`: arrays as raw bytes) or as JSON with
+``encoding="json"`` (:mod:`sojourn.core.foxglove`); every other type as the JSON of its model. A
+payload whose type this process does not know, or that fails validation, is kept as its raw wire
+bytes (message encoding ``sojourn``), so nothing received is lost. Either way the Foxglove app
+opens the file, and ``read_messages`` gives back the exact messages. ``log_time`` is the receive time on the run's clock, ``publish_time``
 the header stamp.
 
 Chunks are zstd-compressed and closed at least every ``flush_period_s``, so a recorder that is
@@ -30,11 +33,11 @@ import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Channel, Message as McapMessage, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, Message as McapMessage, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
-from sojourn.core import bus, codec, foxglove
+from sojourn.core import bus, codec, foxglove, foxglove_protobuf
 from sojourn.core.clock import CLOCK_KEY
 from sojourn.core.message import Message, message_type
 from sojourn.core.signals import Flag, stop_on_signals
@@ -46,8 +49,13 @@ RAW_ENCODING = "sojourn"      # message encoding of raw wire payloads
 CLOCK_TYPE = "sojourn/Clock"
 TF_STATIC_KEY = "tf_static"
 _MAGIC = bytes([0x89]) + b"MCAP0\r\n"
-# What a torn tail looks like to the mcap reader: short reads, bad lengths, bad zstd frames, bad CRCs.
-_TORN = (McapError, EOFError, struct.error, ValueError, zstandard.ZstdError)
+# What a torn tail looks like to the mcap reader: short reads, bad lengths, bad zstd frames, bad CRCs,
+# bad lz4 frames (lz4.frame raises RuntimeError).
+_TORN = (McapError, EOFError, struct.error, ValueError, zstandard.ZstdError, RuntimeError)
+ENCODINGS = ("protobuf", "json")  # how the types with a Foxglove form are written; protobuf reads ~10x faster
+# Chunk compression: lz4 decompresses a depth cloud ~10x faster than zstd (which saves ~10 % on
+# one: float coordinates hardly compress); zstd makes JSON and images smaller. Both open in Foxglove.
+COMPRESSIONS = {"lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD, "none": CompressionType.NONE}
 
 
 class RecordingError(RuntimeError):
@@ -100,13 +108,20 @@ class McapRecorder:
 
     ``write(key, msg, log_time_ns)`` records a decoded message, ``write_payload(key, payload,
     log_time_ns)`` a wire payload as received. A write that fails (disk full, ...) raises
-    :class:`RecordingError` saying what the file still holds; so does every later write."""
+    :class:`RecordingError` saying what the file still holds; so does every later write.
+    ``encoding`` (one of :data:`ENCODINGS`) is how the types with a Foxglove form are written,
+    ``compression`` (one of :data:`COMPRESSIONS`) how chunks are compressed."""
 
     def __init__(self, path: str | os.PathLike, metadata: dict[str, Any] | None = None,
-                 flush_period_s: float = 1.0, chunk_size: int = 1 << 20):
+                 flush_period_s: float = 1.0, chunk_size: int = 1 << 20, encoding: str = "protobuf",
+                 compression: str = "lz4"):
         if flush_period_s <= 0:
             raise ValueError("flush_period_s must be positive")
-        self.path, self.flush_period_s = str(path), flush_period_s
+        if encoding not in ENCODINGS:
+            raise ValueError(f"recording encoding {encoding!r} is not one of {', '.join(ENCODINGS)}")
+        if compression not in COMPRESSIONS:
+            raise ValueError(f"recording compression {compression!r} is not one of {', '.join(COMPRESSIONS)}")
+        self.path, self.flush_period_s, self.encoding = str(path), flush_period_s, encoding
         self.count = self.skipped = self.invalid = 0
         self.counts: dict[str, int] = {}
         self._flushed, self._flushed_until, self._last_log_time = 0, None, None
@@ -120,7 +135,7 @@ class McapRecorder:
             self._file = open(self.path, "wb")
         except OSError as e:
             raise RecordingError(f"cannot create recording {self.path}: {e.strerror or e}") from None
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression])
         _pack_chunk_indexes(self._writer)
         try:
             with self._lock, self._guard():
@@ -139,10 +154,20 @@ class McapRecorder:
 
     def write(self, key: str, msg: Message, log_time_ns: int | None = None) -> None:
         log_time = time.time_ns() if log_time_ns is None else int(log_time_ns)
-        schema_name, schema, data = foxglove.to_record(msg)
         stamp = getattr(getattr(msg, "header", None), "stamp", 0)
-        self._add(key, msg.__type_name__, foxglove.ENCODING, schema_name, foxglove.SCHEMA_ENCODING, schema,
-                  data, log_time, stamp if isinstance(stamp, int) and stamp > 0 else log_time)
+        self._add_message(key, msg, log_time, stamp if isinstance(stamp, int) and stamp > 0 else log_time)
+
+    def _add_message(self, key: str, msg: Message, log_time: int, publish_time: int) -> None:
+        codec_ = (foxglove_protobuf if self.encoding == "protobuf" and foxglove_protobuf.has_form(msg.__type_name__)
+                  else foxglove)
+        schema_name, schema, data = codec_.to_record(msg)
+        self._add(key, msg.__type_name__, codec_.ENCODING, schema_name, codec_.SCHEMA_ENCODING, schema,
+                  data, log_time, publish_time)
+
+    def add_metadata(self, name: str, metadata: dict[str, Any]) -> None:
+        """A metadata record (name, string map), as ``sojourn info`` shows them."""
+        with self._lock, self._guard():
+            self._writer.add_metadata(name, {str(k): str(v) for k, v in metadata.items()})
 
     def write_payload(self, key: str, payload: bytes, log_time_ns: int | None = None) -> bool:
         """Record a wire payload; False (and a warning once per key) if it is no sojourn message."""
@@ -284,7 +309,8 @@ class StaticCatchUp:
 def record(session_or_endpoint: zenoh.Session | str | None, keyexprs: list[str], path: str | os.PathLike,
            duration_s: float | None = None, stop_event: threading.Event | None = None, *,
            metadata: dict[str, Any] | None = None, flush_period_s: float = 1.0, queue_depth: int = 10_000,
-           now: Callable[[], int] = time.time_ns) -> dict[str, Any]:
+           now: Callable[[], int] = time.time_ns, encoding: str = "protobuf", compression: str = "lz4"
+           ) -> dict[str, Any]:
     """Record full key expressions until ``duration_s`` passes, ``stop_event`` is set, or (in the
     main thread) SIGINT/SIGTERM; the file is finished in every case. ``now`` gives log times."""
     own = not isinstance(session_or_endpoint, zenoh.Session)
@@ -304,7 +330,8 @@ def record(session_or_endpoint: zenoh.Session | str | None, keyexprs: list[str],
     restore_signals = stop_on_signals(stop)
     subs = []
     try:
-        rec = McapRecorder(path, {"keyexprs": " ".join(keyexprs), **(metadata or {})}, flush_period_s)
+        rec = McapRecorder(path, {"keyexprs": " ".join(keyexprs), **(metadata or {})}, flush_period_s,
+                           encoding=encoding, compression=compression)
         try:
             subs = [session.declare_subscriber(k, on_sample) for k in keyexprs]
             statics, next_poll = StaticCatchUp(session, keyexprs), 0.0
@@ -361,25 +388,29 @@ class _Records:
                 self._torn("it stops inside the file header")
                 return
             f.seek(0)
-            # validate_crcs: a torn chunk must fail its CRC rather than yield damaged messages.
-            records = iter(StreamReader(f, validate_crcs=True).records)
+            # Each chunk's CRC is checked (a torn chunk must fail rather than yield damaged
+            # messages); the running CRC of the whole data section is not (it costs a second pass
+            # over every byte, and a torn file never reaches the record that holds it).
+            records = iter(StreamReader(f, emit_chunks=True).records)
             while True:
                 try:
                     record = next(records)
+                    inner = breakup_chunk(record, validate_crc=True) if isinstance(record, Chunk) else [record]
                 except StopIteration:
                     return
                 except _TORN as e:
                     self._torn(f"{type(e).__name__}: {e}" if str(e) else type(e).__name__)
                     return
-                if isinstance(record, McapMessage):
-                    self.count += 1
-                    yield self.channels[record.channel_id], record
-                elif isinstance(record, Channel):
-                    self.channels[record.id] = record
-                elif isinstance(record, Schema):
-                    self.schemas[record.id] = record
-                elif isinstance(record, Metadata):
-                    self.metadata[record.name] = dict(record.metadata)
+                for record in inner:
+                    if isinstance(record, McapMessage):
+                        self.count += 1
+                        yield self.channels[record.channel_id], record
+                    elif isinstance(record, Channel):
+                        self.channels[record.id] = record
+                    elif isinstance(record, Schema):
+                        self.schemas[record.id] = record
+                    elif isinstance(record, Metadata):
+                        self.metadata[record.name] = dict(record.metadata)
 
     def _torn(self, why: str) -> None:
         self.truncated = True
@@ -406,9 +437,10 @@ def _topic_filter(topics: Iterable[str] | None) -> Callable[[str], bool]:
 
 def _decode(records: _Records, channel: Channel, data: bytes) -> Message:
     type_name = channel.metadata.get(TYPE_KEY, "")
-    if channel.message_encoding == foxglove.ENCODING:
+    if channel.message_encoding in (foxglove.ENCODING, foxglove_protobuf.ENCODING):
         schema = records.schemas.get(channel.schema_id)
-        return foxglove.from_record(type_name, data, schema.name if schema else None)
+        codec_ = foxglove if channel.message_encoding == foxglove.ENCODING else foxglove_protobuf
+        return codec_.from_record(type_name, data, schema.name if schema else None)
     if channel.message_encoding == RAW_ENCODING:
         return codec.decode(data)
     raise ValueError(f"message encoding {channel.message_encoding!r} is not one sojourn writes")
@@ -436,6 +468,37 @@ def read_messages(path: str | os.PathLike, topics: Iterable[str] | None = None
                             channel.topic, channel.metadata.get(TYPE_KEY, "no sojourn type"), e)
             continue
         yield channel.topic, channel.metadata.get(TYPE_KEY, ""), message.log_time, msg
+
+
+def convert(src: str | os.PathLike, dst: str | os.PathLike, encoding: str = "protobuf",
+            compression: str = "lz4") -> dict[str, Any]:
+    """Write ``src``'s messages to ``dst`` with the Foxglove forms in ``encoding`` (an old JSON
+    recording made fast to read, or a protobuf one made JSON). Log and publish times, channels'
+    keys and types and the file's metadata are kept; raw payloads are copied as they are; a
+    message that cannot be decoded is kept as it was written (counted as ``copied``)."""
+    if Path(src).resolve() == Path(dst).resolve():
+        raise ValueError(f"cannot convert {src} onto itself")
+    records = _Records(src)
+    counts = {"converted": 0, "copied": 0}
+    with McapRecorder(dst, None, encoding=encoding, compression=compression) as rec:
+        for channel, message in records:
+            type_name = channel.metadata.get(TYPE_KEY, "")
+            try:
+                msg = None if channel.message_encoding == RAW_ENCODING else _decode(records, channel, message.data)
+            except _UNDECODABLE:
+                msg = None
+            if msg is None:   # raw, or a type this process cannot rebuild: the bytes as they were
+                schema = records.schemas.get(channel.schema_id)
+                rec._add(channel.topic, type_name, channel.message_encoding, schema.name if schema else type_name,
+                         schema.encoding if schema else "", schema.data if schema else b"", message.data,
+                         message.log_time, message.publish_time)
+                counts["copied"] += 1
+            else:
+                rec._add_message(channel.topic, msg, message.log_time, message.publish_time)
+                counts["converted"] += 1
+        for name, meta in records.metadata.items():
+            rec.add_metadata(name, meta)
+    return {**counts, "truncated": records.truncated, "path": str(dst)}
 
 
 def summarize(path: str | os.PathLike) -> dict[str, Any]:

@@ -16,11 +16,12 @@ import pytest
 from mcap.reader import make_reader
 
 from helpers_recording import samples, scan, wait_matched, wait_until
+from test_foxglove_protobuf import official_class
 from sojourn.core import bus, codec
 from sojourn.core.message import _REGISTRY, Message
 from sojourn.core.node import NodeRuntime
 from sojourn.core.recording import (
-    McapRecorder, RecordingError, format_info, read_messages, record, replay, summarize,
+    McapRecorder, RecordingError, convert, format_info, read_messages, record, replay, summarize,
 )
 from sojourn.core.tf import TfBroadcaster, to_msg
 from sojourn.core.transforms import RigidTransform
@@ -80,9 +81,10 @@ def write_samples(path, **kw) -> list[tuple[str, Message, int]]:
 
 # -- writing and reading ----------------------------------------------------------------------
 
-def test_write_then_read_back_exactly(tmp_path):
+@pytest.mark.parametrize("encoding", ["protobuf", "json"])
+def test_write_then_read_back_exactly(tmp_path, encoding):
     path = tmp_path / "all.mcap"
-    written = write_samples(path)
+    written = write_samples(path, encoding=encoding)
     got = list(read_messages(path))
     assert [(k, m, t) for k, _, t, m in got] == written
     assert all(type_name == m.__type_name__ for _, type_name, _, m in got)
@@ -90,18 +92,21 @@ def test_write_then_read_back_exactly(tmp_path):
     assert [k for k, *_ in only] == ["robot/scan", "robot/scan_empty", "robot/odom"]
 
 
-def test_channels_are_foxglove_readable(tmp_path):
+@pytest.mark.parametrize("encoding,schema_encoding", [("protobuf", "protobuf"), ("json", "jsonschema")])
+def test_channels_are_foxglove_readable(tmp_path, encoding, schema_encoding):
     path = tmp_path / "fox.mcap"
-    write_samples(path)
+    write_samples(path, encoding=encoding)
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
         assert summary.statistics.chunk_count >= 1
         channels = {c.topic: c for c in summary.channels.values()}
-        assert channels["robot/scan"].message_encoding == "json"
+        assert channels["robot/scan"].message_encoding == encoding
         assert channels["robot/scan"].metadata == {"sojourn_type": "sojourn/LaserScan"}
         schema = summary.schemas[channels["robot/scan"].schema_id]
-        assert (schema.name, schema.encoding) == ("foxglove.LaserScan", "jsonschema")
+        assert (schema.name, schema.encoding) == ("foxglove.LaserScan", schema_encoding)
+        # A type without a Foxglove schema is the JSON of its model in either encoding.
+        assert channels["robot/joint_state"].message_encoding == "json"
         assert summary.schemas[channels["robot/joint_state"].schema_id].name == "sojourn/JointState"
         # Odometry and PoseStamped share one foxglove.PoseInFrame schema record.
         assert channels["robot/odom"].schema_id == channels["robot/pose"].schema_id
@@ -109,7 +114,10 @@ def test_channels_are_foxglove_readable(tmp_path):
         for _, channel, message in reader.iter_messages(topics=["robot/scan", "robot/clock"]):
             if channel.topic == "robot/scan":  # publish_time is the header stamp
                 assert message.publish_time == SAMPLES["scan"].header.stamp
-                assert json.loads(message.data)["start_angle"] == -1.5
+                if encoding == "json":
+                    assert json.loads(message.data)["start_angle"] == -1.5
+                else:   # the official schema, as Foxglove holds it, reads it
+                    assert official_class("foxglove.LaserScan").FromString(message.data).start_angle == -1.5
             else:  # no header: publish_time = log_time
                 assert message.publish_time == message.log_time
 
@@ -133,6 +141,34 @@ def test_unknown_and_foreign_payloads(tmp_path, gadget_payload, caplog):
     assert [m for k, _, _, m in read_messages(path) if k == "robot/gadget"] == [Gadget(size=2.5, tags=["x"])]
 
 
+def test_convert_between_encodings_keeps_everything(tmp_path, gadget_payload):
+    src = tmp_path / "old.mcap"
+    written = write_samples(src, encoding="json")
+    with McapRecorder(tmp_path / "raw.mcap") as rec:   # and a raw payload of a type no one here knows
+        rec.write_payload("robot/gadget", gadget_payload, T + 10**9)
+    fast, back = tmp_path / "fast.mcap", tmp_path / "back.mcap"
+    assert convert(src, fast, "protobuf") == {"converted": len(written), "copied": 0, "truncated": False,
+                                              "path": str(fast)}
+    convert(fast, back, "json")
+    for path in (fast, back):
+        assert [(k, m, t) for k, _, t, m in read_messages(path)] == written
+    with open(fast, "rb") as f:
+        summary = make_reader(f).get_summary()
+        assert {c.topic: c.message_encoding for c in summary.channels.values()}["robot/scan"] == "protobuf"
+        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+        assert meta == {"sojourn": {"purpose": "test"}}
+    with open(src, "rb") as f, open(back, "rb") as g:   # publish times too
+        assert [m.publish_time for *_, m in make_reader(f).iter_messages()] == \
+               [m.publish_time for *_, m in make_reader(g).iter_messages()]
+    assert convert(tmp_path / "raw.mcap", tmp_path / "raw2.mcap")["copied"] == 1
+    with open(tmp_path / "raw2.mcap", "rb") as f:
+        assert [m.data for *_, m in make_reader(f).iter_messages()] == [gadget_payload]
+    with pytest.raises(ValueError, match="onto itself"):
+        convert(src, src)
+    with pytest.raises(ValueError, match="not one of"):
+        McapRecorder(tmp_path / "x.mcap", encoding="cbor")
+
+
 def test_summary_and_info(tmp_path):
     path = tmp_path / "info.mcap"
     written = write_samples(path)
@@ -142,7 +178,7 @@ def test_summary_and_info(tmp_path):
     assert s["duration_s"] == pytest.approx((len(written) - 1) * 0.01)
     scan_ch = next(c for c in s["channels"] if c["topic"] == "robot/scan")
     assert scan_ch == {"topic": "robot/scan", "type": "sojourn/LaserScan", "schema": "foxglove.LaserScan",
-                       "encoding": "json", "count": 1, "frequency_hz": pytest.approx(1 / s["duration_s"])}
+                       "encoding": "protobuf", "count": 1, "frequency_hz": pytest.approx(1 / s["duration_s"])}
     assert s["metadata"] == {"sojourn": {"purpose": "test"}}
     text = format_info(s)
     assert "Files:             info.mcap" in text and f"Messages:          {len(written)}" in text
@@ -211,6 +247,26 @@ def test_truncated_file_reads_to_last_chunk(tmp_path, caplog):
     cut.write_bytes(b"PK\x03\x04 a zip, say")
     with pytest.raises(RecordingError, match="not an MCAP file"):
         list(read_messages(cut))
+
+
+@pytest.mark.parametrize("compression", ["lz4", "zstd", "none"])
+def test_a_damaged_chunk_ends_the_read_and_nothing_damaged_comes_out(tmp_path, caplog, compression):
+    # After a power loss a file can keep its length with zeros where the last data was.
+    path = tmp_path / "full.mcap"
+    with McapRecorder(path, chunk_size=2_000, compression=compression) as rec:
+        for i in range(60):
+            rec.write("robot/scan", scan(i), T + i * 100_000_000)
+    with open(path, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    chunk = chunks[len(chunks) // 2]   # the middle chunk's record, its data zeroed half-way
+    data = bytearray(path.read_bytes())
+    middle = chunk.chunk_start_offset + chunk.chunk_length // 2
+    data[middle:middle + 16] = bytes(16)
+    path.write_bytes(bytes(data))
+    with caplog.at_level(logging.WARNING, "sojourn.recording"):
+        got = list(read_messages(path))
+    assert "without a footer" in caplog.text
+    assert 0 < len(got) < 60 and [m for *_, m in got] == [scan(i) for i in range(len(got))]
 
 
 def test_killed_recorder_leaves_a_readable_file(tmp_path):

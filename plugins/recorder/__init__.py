@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Literal
 
 from pydantic import BaseModel, Field
 
@@ -23,6 +24,13 @@ class Recorder(Plugin):
         topics: list[str] = Field(default_factory=lambda: ["**"], min_length=1,
                                   description="key expressions relative to the namespace ('/' prefix: absolute); "
                                               "overlapping ones record a message twice")
+        encoding: Literal["protobuf", "json"] = Field(
+            "protobuf", description="how the types with a Foxglove schema (scans, clouds, images, grids, TF, "
+                                    "paths, poses, logs) are written: protobuf (arrays as raw bytes, ~10x faster "
+                                    "to read) or JSON (arrays as base64 text); other types are JSON either way")
+        compression: Literal["lz4", "zstd", "none"] = Field(
+            "lz4", description="chunk compression: lz4 reads a depth cloud's chunk ~10x faster than zstd, "
+                               "zstd makes JSON and images ~30 % smaller")
         flush_period_s: float = Field(1.0, gt=0, description="the file is flushed at least this often; "
                                                               "a crash loses about this much")
         queue: int = Field(1000, ge=1, description="receive queue per topic expression; when writing falls "
@@ -38,7 +46,8 @@ class Recorder(Plugin):
         keys = [bus.resolve_key(self.namespace, t) for t in self.params.topics]
         self._log_key = bus.resolve_key(self.namespace, LOG_KEY)
         self.rec = McapRecorder(path, {"namespace": self.namespace, "node": self.name, "topics": " ".join(keys),
-                                       "started_ns": self.now()}, self.params.flush_period_s)
+                                       "started_ns": self.now()}, self.params.flush_period_s,
+                                encoding=self.params.encoding, compression=self.params.compression)
         for key in keys:  # wildcards never match `@` chunks, so node tokens and TF services stay out
             self.subscribe(key, self.on_payload, raw=True, queue=self.params.queue,
                            queue_bytes=int(self.params.queue_mb * 2**20))
