@@ -12,9 +12,11 @@ The first ``n`` messages of each kind (LiDAR scan, depth point cloud, camera ima
 TF, odometry) are taken from it; then, for each encoding in the same run, each kind is written
 to a file of its own by ``McapRecorder`` (encode + zstd chunks: write, ms per message) and read
 back by ``read_messages`` (decompress + rebuild the exact message: read, ms per message), best of
-``repeat``; size is the file's bytes per message. With ``--table`` the recording is converted to
-each encoding (``sojourn convert``, timed) and ``sojourn experiment table`` is timed on both; the
-two tables must agree to the digit.
+``repeat``; decode is the record → message step alone (what the encoding decides; read adds the
+chunk's decompression and CRC); size is the file's bytes per message. With ``--table`` the
+recording is converted to the old default (JSON, zstd) and the new (protobuf, lz4) with
+``sojourn convert`` (timed), read through whole, and ``sojourn experiment table`` is timed on
+both; the two tables' rows must agree to the digit.
 """
 
 from __future__ import annotations
@@ -46,8 +48,8 @@ def samples(path: Path, n: int, namespace: str) -> dict[str, list]:
     return out
 
 
-# (encoding, chunk compression): the old default, the new encoding alone, the new default.
-SETUPS = [("json", "zstd"), ("protobuf", "zstd"), ("protobuf", "lz4")]
+# (encoding, chunk compression): the old default, the new encoding alone and uncompressed, the new default.
+SETUPS = [("json", "zstd"), ("protobuf", "zstd"), ("protobuf", "none"), ("protobuf", "lz4")]
 
 
 def measure(messages: list, encoding: str, compression: str, work: Path, repeat: int) -> dict[str, float]:
@@ -79,7 +81,8 @@ def measure(messages: list, encoding: str, compression: str, work: Path, repeat:
 def table_run(path: Path, work: Path) -> None:
     sojourn = str(ROOT / ".venv" / "bin" / "sojourn")
     tables = {}
-    print("\n| recording | encoding, chunks | convert [s] | size [MiB] | experiment table [s] |\n|---|---|---:|---:|---:|")
+    print("\n| recording | encoding, chunks | convert [s] | size [MiB] | messages | read all [s] | experiment table [s] |"
+          "\n|---|---|---:|---:|---:|---:|---:|")
     setups = [SETUPS[0], SETUPS[-1]]
     for encoding, compression in setups:
         target = work / f"full.{encoding}.{compression}.mcap"
@@ -87,16 +90,20 @@ def table_run(path: Path, work: Path) -> None:
         subprocess.run([sojourn, "convert", str(path), "-o", str(target), "--encoding", encoding,
                         "--compression", compression], check=True, stdout=subprocess.DEVNULL)
         convert_s = time.perf_counter() - t
+        t = time.perf_counter()
+        count = sum(1 for _ in read_messages(target))
+        read_s = time.perf_counter() - t
         out = work / f"table.{encoding}.{compression}"
         t = time.perf_counter()
         subprocess.run([sojourn, "experiment", "table", str(target), "-o", str(out)], check=True,
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         table_s = time.perf_counter() - t
-        tables[encoding] = (out / "table.md").read_text()
-        print(f"| {path.name} | {encoding}, {compression} | {convert_s:.1f} | {target.stat().st_size / 2**20:.1f} | {table_s:.1f} |",
-              flush=True)
+        # The table's rows (its notes name the file and time the stages).
+        tables[encoding] = [line for line in (out / "table.md").read_text().splitlines() if line.startswith("| ")]
+        print(f"| {path.name} | {encoding}, {compression} | {convert_s:.1f} | {target.stat().st_size / 2**20:.1f} | "
+              f"{count} | {read_s:.1f} | {table_s:.1f} |", flush=True)
         target.unlink()
-    same = len(set(tables.values())) == 1
+    same = len({tuple(v) for v in tables.values()}) == 1
     print(f"\nthe tables {'agree' if same else 'DIFFER'} ({', '.join(tables)})")
     if not same:
         sys.exit(1)
@@ -109,11 +116,15 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--namespace", default="rover")
     ap.add_argument("--table", action="store_true", help="also time `sojourn experiment table` on each encoding")
+    ap.add_argument("--only-table", action="store_true", help="just the --table part")
     ap.add_argument("--work", type=Path, help="scratch directory (default: a temporary one)")
     a = ap.parse_args()
     work = a.work or Path(tempfile.mkdtemp(prefix="bench_recording_"))
     work.mkdir(parents=True, exist_ok=True)
     try:
+        if a.only_table:
+            table_run(a.recording, work)
+            return
         kinds = samples(a.recording, a.n, a.namespace)
         print(f"{a.recording}: {a.n} messages of each kind, best of {a.repeat}\n")
         print("| message | on the bus [kB] | encoding | chunks | write [ms] | decode [ms] | read [ms] | on disk [kB] "

@@ -17,6 +17,7 @@ its last complete chunk and warns instead of failing.
 
 from __future__ import annotations
 
+import io
 import logging
 import os
 import queue
@@ -31,10 +32,14 @@ from typing import Any, Callable, Iterable, Iterator
 import zenoh
 import zstandard
 from mcap.data_stream import RecordBuilder
+import lz4.frame
+from zlib_ng import zlib_ng
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message as McapMessage, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from sojourn.core import bus, codec, foxglove, foxglove_protobuf
@@ -395,7 +400,7 @@ class _Records:
             while True:
                 try:
                     record = next(records)
-                    inner = breakup_chunk(record, validate_crc=True) if isinstance(record, Chunk) else [record]
+                    inner = _chunk_records(record) if isinstance(record, Chunk) else [record]
                 except StopIteration:
                     return
                 except _TORN as e:
@@ -416,6 +421,33 @@ class _Records:
         self.truncated = True
         log.warning("%s ends without a footer (%s), as when the recorder is killed; read its %d messages "
                     "up to the last complete chunk", self.path, why, self.count)
+
+
+def _chunk_records(chunk: Chunk) -> list:
+    """A chunk's schemas, channels and messages, its CRC checked. mcap's own ``breakup_chunk``
+    does the same with zlib's CRC-32, a third of the time of reading a depth cloud's chunk;
+    zlib-ng's (the same checksum, SIMD) takes a quarter of that."""
+    if chunk.compression == "lz4":
+        data = lz4.frame.decompress(chunk.data)
+    elif chunk.compression == "zstd":
+        data = zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise McapError(f"chunk compression {chunk.compression!r} is not one this reader knows")
+    if chunk.uncompressed_crc != 0 and zlib_ng.crc32(data) != chunk.uncompressed_crc:
+        raise McapError(f"chunk at log time {chunk.message_start_time} fails its CRC (damaged)")
+    stream, records = ReadDataStream(io.BytesIO(data)), []
+    read = {Opcode.CHANNEL: lambda n: Channel.read(stream), Opcode.SCHEMA: lambda n: Schema.read(stream),
+            Opcode.MESSAGE: lambda n: McapMessage.read(stream, n)}
+    while stream.count < len(data):
+        opcode, length = stream.read1(), stream.read8()
+        reader = read.get(opcode)
+        if reader is None:
+            stream.read(length)   # a record type chunks may hold that this reader does not use
+        else:
+            records.append(reader(length))
+    return records
 
 
 def _topic_filter(topics: Iterable[str] | None) -> Callable[[str], bool]:

@@ -1,7 +1,7 @@
 # The whole mission: the figure-eight through the rock field with every sensor on, the visual
 # odometry and the RGB-D scan made live, and the SLAM on LiDAR + visual odometry mapping as the
-# rover drives. Everything is recorded (the point clouds and depth images excepted: the RGB-D
-# scan made from them is kept, which is what the experiments need, at a hundredth of the size).
+# rover drives. Everything is recorded, the camera images, depth images and point clouds among it
+# (protobuf with lz4 chunks: ~0.75 GB for the fast profile; `--arg 'record=[...]'` keeps less).
 # On stop the SLAM saves its map (map_server PGM + YAML, PNG) and trajectory into `maps`.
 #
 #   sojourn launch launch/mission.yaml                               # the thesis's profile (slow)
@@ -17,10 +17,11 @@ args:
   camera_hz: 2
   depth_hz: 1
   step: 0.001                     # physics step, s (0.002: half the physics, see record_figure8.yaml)
-  # Everything but the point clouds, depth images and camera images (the RGB-D scan and the
-  # visual odometry made from them are recorded): about 1 % of the size of everything.
-  record: [clock, ground_truth, joint_states, tf, tf_static, odom, cmd_vel, drive, scan,
-           rgbd_scan, stereo/odom, "**/camera_info", camera_info, path, "slam/**", log]
+  # What the recorder takes (key expressions in the namespace). The experiments read the RGB-D scan
+  # and the visual odometry made live; without the clouds and images (the list below) the file is
+  # about 1 % of the size: [clock, ground_truth, joint_states, tf, tf_static, odom, cmd_vel, drive,
+  # scan, rgbd_scan, stereo/odom, "**/camera_info", camera_info, path, "slam/**", log]
+  record: ["**"]
 include:
   - file: record_figure8.yaml
     args: {rtf: 0, lockstep: true, out: "${out}", speed: "${speed}", max_turn: "${max_turn}",

@@ -15,8 +15,10 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from conftest import sojourn
 from helpers_recording import samples, scan, wait_matched, wait_until
 from test_foxglove_protobuf import official_class
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from sojourn.core import bus, codec
 from sojourn.core.message import _REGISTRY, Message
 from sojourn.core.node import NodeRuntime
@@ -64,6 +66,13 @@ def peers(endpoint):
     yield peer
     for s in opened:
         s.close()
+
+
+def _pool(file_descriptor_set: bytes) -> descriptor_pool.DescriptorPool:
+    pool = descriptor_pool.DescriptorPool()
+    for f in descriptor_pb2.FileDescriptorSet.FromString(file_descriptor_set).file:
+        pool.Add(f)
+    return pool
 
 
 def ns() -> str:
@@ -120,6 +129,13 @@ def test_channels_are_foxglove_readable(tmp_path, encoding, schema_encoding):
                     assert official_class("foxglove.LaserScan").FromString(message.data).start_angle == -1.5
             else:  # no header: publish_time = log_time
                 assert message.publish_time == message.log_time
+        # Every protobuf channel: the file's schema decodes it, and so does the official one alone.
+        for schema_, channel, message in reader.iter_messages():
+            if channel.message_encoding == "protobuf":
+                assert schema_.encoding == "protobuf" and schema_.name.startswith("foxglove.")
+                mine = message_factory.GetMessageClass(_pool(schema_.data).FindMessageTypeByName(schema_.name))
+                assert mine.FromString(message.data).ListFields()
+                assert official_class(schema_.name).FromString(message.data).IsInitialized()
 
 
 def test_unknown_and_foreign_payloads(tmp_path, gadget_payload, caplog):
@@ -167,6 +183,18 @@ def test_convert_between_encodings_keeps_everything(tmp_path, gadget_payload):
         convert(src, src)
     with pytest.raises(ValueError, match="not one of"):
         McapRecorder(tmp_path / "x.mcap", encoding="cbor")
+
+
+def test_sojourn_convert_and_info_on_the_command_line(tmp_path):
+    src, dst = tmp_path / "old.mcap", tmp_path / "new.mcap"
+    written = write_samples(src, encoding="json", compression="zstd")
+    out = sojourn("convert", str(src), "-o", str(dst), "--compression", "zstd")
+    assert out.returncode == 0 and f"{len(written)} messages converted" in out.stdout
+    info = sojourn("info", str(dst)).stdout
+    assert "Topic: robot/scan | Type: sojourn/LaserScan" in info and "Serialization Format: protobuf" in info
+    assert [(k, m, t) for k, _, t, m in read_messages(dst)] == written
+    bad = sojourn("convert", str(tmp_path / "none.mcap"), "-o", str(dst))
+    assert bad.returncode != 0 and "no such file" in bad.stdout
 
 
 def test_summary_and_info(tmp_path):
