@@ -1,7 +1,7 @@
 # The whole mission: the figure-eight through the rock field with every sensor on, the visual
 # odometry and the RGB-D scan made live, and the SLAM on LiDAR + visual odometry mapping as the
 # rover drives. Everything is recorded, the camera images, depth images and point clouds among it
-# (protobuf with lz4 chunks: ~0.75 GB for the fast profile; `--arg 'record=[...]'` keeps less).
+# (protobuf with lz4 chunks: about 1 GB for the fast profile; `--arg "record=[...]"` keeps less).
 # On stop the SLAM saves its map (map_server PGM + YAML, PNG) and trajectory into `maps`.
 #
 #   sojourn launch launch/mission.yaml                               # the thesis's profile (slow)
@@ -22,10 +22,13 @@ args:
   # about 1 % of the size: [clock, ground_truth, joint_states, tf, tf_static, odom, cmd_vel, drive,
   # scan, rgbd_scan, stereo/odom, "**/camera_info", camera_info, path, "slam/**", log]
   record: ["**"]
+  seed: 0                         # the sensors' noise; slip_seed the wheels' slip (record_figure8.yaml)
+  slip_seed: 1
 include:
   - file: record_figure8.yaml
     args: {rtf: 0, lockstep: true, out: "${out}", speed: "${speed}", max_turn: "${max_turn}",
-           camera_hz: "${camera_hz}", depth_hz: "${depth_hz}", record: "${record}", step: "${step}"}
+           camera_hz: "${camera_hz}", depth_hz: "${depth_hz}", record: "${record}", step: "${step}",
+           seed: "${seed}", slip_seed: "${slip_seed}"}
 plugins:
   - name: visual_odometry
     plugin: visual_odometry          # stereo/odom in its own frame, visual_odom

@@ -27,6 +27,8 @@ args:
   camera_hz: 2                  # stereo camera rate (sim time)
   depth_hz: 2                   # depth camera rate (sim time)
   record: ["**"]                # what the recorder takes (key expressions in the namespace)
+  seed: 0                       # the sensors' noise (LiDAR, depth camera, stereo pixels)
+  slip_seed: 1                  # the wheels' slip: with `seed`, what `sojourn experiment table --seeds` varies
   step: 0.001                   # physics step, s; 0.002 drives the same figure-eight at half the cost
                                 # (bench/sim.py's drive: odometry error 5.50 against 5.55 m, odometer
                                 # 60.878 against 60.882 m), though not the same images to the bit
@@ -43,18 +45,18 @@ plugins:
       # Martian encoders: 1024 ticks per turn and wheel slip that grows on slopes and in turns
       # (bench/sim.py: metres of odometry error over the figure-eight, like the thesis's 4.04 m).
       encoder_ticks: 1024
-      slip: {mean: 0.03, sigma: 0.01, correlation_m: 2.0, slope_gain: 0.3, turn_gain: 0.05, seed: 1}
+      slip: {mean: 0.03, sigma: 0.01, correlation_m: 2.0, slope_gain: 0.3, turn_gain: 0.05, seed: "${slip_seed}"}
   - name: tf
     plugin: tf
   - name: lidar
     plugin: lidar
-    params: {world: "${world}"}
+    params: {world: "${world}", seed: "${seed}"}
   - name: depth_camera
     plugin: depth_camera
-    params: {world: "${world}", rate_hz: "${depth_hz}"}
+    params: {world: "${world}", rate_hz: "${depth_hz}", seed: "${seed}"}
   - name: stereo_camera
     plugin: stereo_camera
-    params: {world: "${world}", rate_hz: "${camera_hz}"}
+    params: {world: "${world}", rate_hz: "${camera_hz}", seed: "${seed}"}
   - name: controller
     plugin: rover_controller
   - name: odometry

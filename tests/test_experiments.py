@@ -36,12 +36,10 @@ def scan_msg(stamp: int, frame: str, beams: np.ndarray, ranges: np.ndarray, rang
                      ranges=ranges.astype(np.float32))
 
 
-@pytest.fixture(scope="module")
-def recording(tmp_path_factory):
+def write_corridor(path, seed: int = 1):
     """1.25 laps: a LiDAR-like scan and a narrow, short 'RGB-D' one; a drifting wheel odometry
-    and a better 'visual' one (the keys a mission recording has)."""
-    path = tmp_path_factory.mktemp("exp") / "corridor.mcap"
-    world, rng = World(1), np.random.default_rng(1)
+    and a better 'visual' one (the keys a mission recording has); ``seed``: the scans' noise."""
+    world, rng = World(1), np.random.default_rng(seed)
     truth = loop_path(520, laps=1.25)
     wheel = drifting_odometry(truth, 0.012, 1.02)
     visual = drifting_odometry(truth, 0.003, 1.005)
@@ -59,6 +57,11 @@ def recording(tmp_path_factory):
             narrow = world.cast(t[:2], NARROW + t[2], 6.0) + rng.normal(0, 0.03, len(NARROW))
             rec.write("r/rgbd_scan", scan_msg(stamp, "base_link", NARROW, narrow, 6.0), stamp)
     return path
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    return write_corridor(tmp_path_factory.mktemp("exp") / "corridor.mcap")
 
 
 def test_every_combination_runs_and_the_slam_beats_the_odometer(recording):
@@ -107,3 +110,27 @@ def test_experiment_table_command_writes_the_tables_and_plots(recording, tmp_pat
     assert (out / "lidar_and_odometer_trajectory.png").stat().st_size > 10_000
     bad = sojourn("experiment", "table", str(recording), "-o", str(out), "--set", "loop_closure.radius=3")
     assert bad.returncode == 1 and "loop_closure.radius" in bad.stdout
+
+
+def test_the_table_over_seeds_gives_each_rows_spread(recording, tmp_path):
+    out = tmp_path / "seeds"
+    for seed, source in enumerate([recording, write_corridor(tmp_path / "other.mcap", seed=2)]):
+        (out / f"seed_{seed}").mkdir(parents=True)
+        (out / f"seed_{seed}" / "mission.mcap").write_bytes(source.read_bytes())
+    r = sojourn("experiment", "table", "--seeds", "2", "-o", str(out), timeout=600)
+    assert r.returncode == 0, r.stdout
+    assert "seed 0: reusing" in r.stdout and "seed 1: reusing" in r.stdout    # nothing driven again
+    runs = {label: {x["combination"]: x for x in json.loads((out / label / "results.json").read_text())}
+            for label in ("seed_0", "seed_1")}
+    table = (out / "table.md").read_text()
+    row = next(line for line in table.splitlines() if "| LiDAR and odometer |" in line).split("|")
+    each = [runs[label]["LiDAR and odometer"]["norm"]["mean"] for label in ("seed_0", "seed_1")]
+    assert row[3].strip() == "2" and float(row[4]) == pytest.approx(np.mean(each), abs=1e-4)
+    assert float(row[5]) == pytest.approx(np.std(each, ddof=1), abs=1e-4)
+    assert [float(row[-3]), float(row[-2])] == pytest.approx(each, abs=1e-4)
+    assert each[0] != each[1]                       # the seeds' noise made two different runs
+    assert json.loads((out / "results.json").read_text()).keys() == {"seed_0", "seed_1"}
+    missing = sojourn("experiment", "table", "--seeds", "1", "--first-seed", "5", "--launch", str(tmp_path / "no.yaml"),
+                      "-o", str(out))
+    assert missing.returncode == 1 and "no launch file" in missing.stdout
+    assert sojourn("experiment", "table", "-o", str(out)).returncode == 1

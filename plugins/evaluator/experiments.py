@@ -309,6 +309,31 @@ def table_markdown(rows: list[Row]) -> str:
     return "\n".join(lines)
 
 
+def seeds_markdown(runs: dict[str, list[Row]]) -> str:
+    """Table 7.10 over several runs (seeds): each combination's x̄ of ‖P_err‖ as its mean over the
+    runs, the spread of that x̄ across them (σ, min–max), each run's x̄, and the mean of the
+    runs' σ; the thesis's figures beside. Ordered by the mean."""
+    by: dict[tuple, list[Row]] = {}
+    for rows in runs.values():
+        for r in rows:
+            by.setdefault((r.scan, r.odom), []).append(r)
+    labels = list(runs)
+    lines = ["| # | Combination | runs | x̄ mean [m] | x̄ σ across runs [m] | x̄ min–max [m] | σ mean [m] | "
+             "thesis x̄ [m] | thesis σ [m] | " + " | ".join(f"{label} x̄" for label in labels) + " |",
+             "|---|---|---:|---:|---:|---|---:|---:|---:|" + "---:|" * len(labels)]
+    order = sorted(by.items(), key=lambda kv: np.mean([r.report.norm.mean for r in kv[1]]))
+    for i, ((scan, odom), rows) in enumerate(order, 1):
+        means = np.array([r.report.norm.mean for r in rows])
+        each = {label: next((r.report.norm.mean for r in runs[label] if (r.scan, r.odom) == (scan, odom)), None)
+                for label in labels}
+        th = THESIS.get((scan, odom))
+        ths = f"{th[0]:.4f} | {th[1]:.4f}" if th else "– | –"
+        lines.append(f"| {i}. | {rows[0].name} | {len(rows)} | {means.mean():.4f} | {means.std(ddof=1) if len(rows) > 1 else 0:.4f} "
+                     f"| {means.min():.4f}–{means.max():.4f} | {np.mean([r.report.norm.std for r in rows]):.4f} | {ths} | "
+                     + " | ".join("–" if v is None else f"{v:.4f}" for v in each.values()) + " |")
+    return "\n".join(lines)
+
+
 def axes_markdown(row: Row) -> str:
     """One of Tables 7.4–7.9: mean and σ of P_err,x, P_err,y and ‖P_err‖."""
     r = row.report
