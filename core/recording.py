@@ -57,9 +57,9 @@ _MAGIC = bytes([0x89]) + b"MCAP0\r\n"
 # What a torn tail looks like to the mcap reader: short reads, bad lengths, bad zstd frames, bad CRCs,
 # bad lz4 frames (lz4.frame raises RuntimeError).
 _TORN = (McapError, EOFError, struct.error, ValueError, zstandard.ZstdError, RuntimeError)
-ENCODINGS = ("protobuf", "json")  # how the types with a Foxglove form are written; protobuf reads ~10x faster
-# Chunk compression: lz4 decompresses a depth cloud ~10x faster than zstd (which saves ~10 % on
-# one: float coordinates hardly compress); zstd makes JSON and images smaller. Both open in Foxglove.
+ENCODINGS = ("protobuf", "json")  # how the types with a Foxglove form are written (docs/messages.md)
+# Chunk compression: lz4 decompresses 5-13x faster than zstd, which saves only ~12 % on a depth
+# cloud (float coordinates hardly compress); zstd makes JSON and images smaller. Foxglove opens all.
 COMPRESSIONS = {"lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD, "none": CompressionType.NONE}
 
 

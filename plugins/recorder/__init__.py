@@ -26,11 +26,11 @@ class Recorder(Plugin):
                                               "overlapping ones record a message twice")
         encoding: Literal["protobuf", "json"] = Field(
             "protobuf", description="how the types with a Foxglove schema (scans, clouds, images, grids, TF, "
-                                    "paths, poses, logs) are written: protobuf (arrays as raw bytes, ~10x faster "
-                                    "to read) or JSON (arrays as base64 text); other types are JSON either way")
+                                    "paths, poses, logs) are written: protobuf (arrays as raw bytes, 10-25x faster "
+                                    "to decode) or JSON (arrays as base64 text); other types are JSON either way")
         compression: Literal["lz4", "zstd", "none"] = Field(
-            "lz4", description="chunk compression: lz4 reads a depth cloud's chunk ~10x faster than zstd, "
-                               "zstd makes JSON and images ~30 % smaller")
+            "lz4", description="chunk compression: with lz4 a depth cloud reads 3x faster than with zstd "
+                               "(docs/benchmarks.md); zstd makes JSON and images 15-30 % smaller")
         flush_period_s: float = Field(1.0, gt=0, description="the file is flushed at least this often; "
                                                               "a crash loses about this much")
         queue: int = Field(1000, ge=1, description="receive queue per topic expression; when writing falls "
