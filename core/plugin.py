@@ -24,6 +24,7 @@ plugin needs no locks. Each plugin runs as its own process (see ``sojourn.core.n
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable, ClassVar
@@ -117,6 +118,15 @@ class Plugin:
 
     def publish(self, output: str, msg: Message) -> None:
         self._rt.publish(output, msg)
+
+    def say(self, what: str, fmt: str, *args, level: str = "warning", every_s: float = 5.0) -> None:
+        """Log ``fmt % args`` at most every ``every_s`` seconds (wall) per ``what``: a bad input
+        stream is reported, not allowed to flood the log."""
+        said = self.__dict__.setdefault("_said", {})
+        now = time.monotonic()
+        if now - said.get(what, -math.inf) >= every_s:
+            said[what] = now
+            getattr(self.log, level)(fmt, *args)
 
     def missing_nodes(self, names, timeout_s: float, stop=None) -> set[str]:
         """Wait until the nodes ``names`` of this namespace are up (their liveliness tokens), for at

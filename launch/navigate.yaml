@@ -1,6 +1,7 @@
 # Autonomous navigation through a rock field: the rover drives itself to goals on its own estimate.
-# The whole stack: sensors (LiDAR, depth camera, stereo camera, wheel encoders), the visual
-# odometry, the SLAM on LiDAR + visual odometry (map → odom on TF), the hazard map, the planner and
+# The whole stack: sensors (LiDAR, depth camera, stereo camera, wheel encoders, IMU), the visual
+# odometry, the SLAM on LiDAR with the gyro's heading and the visual odometry's distance as its
+# prior (odometry_fusion; map → odom on TF), the hazard map, the planner and
 # the navigator (nav_sim.yaml, nav_stack.yaml), in lockstep, recorded. The navigation reads the
 # rover's pose from TF's map → base_link, never the simulator's ground truth.
 #
@@ -39,8 +40,23 @@ plugins:
     params: {world: "${world}", rate_hz: "${camera_hz}"}
   - name: visual_odometry
     plugin: visual_odometry
+  - name: odometry_fusion
+    plugin: odometry_fusion
+    # The SLAM's prior: the heading of the gyro odometry (a few hundredths of a degree over a run)
+    # with the distance of the visual odometry (the ground's texture, slip or not), where the wheels
+    # run a few % long and the visual odometry's heading bends by its pairs' small errors.
+    remap: {heading: odom, translation: stereo/odom, odom: fused/odom}
   - name: slam
     plugin: slam
-    # The prior is the visual odometry's topic; map → odom goes to the wheels' odom on TF (REP-105).
-    params: {odometry: topic, odom_frame: visual_odom, tf_odom_frame: odom, save_to: "${maps}"}
-    remap: {odom: stereo/odom, map: slam/map, map_binary: slam/map_binary, pose: slam/pose, path: slam/path}
+    # map → odom goes to the wheels' odom on TF (REP-105), the parent of base_link there. As in
+    # navigate_lidar.yaml each match is refined towards the prior, holding its heading hard and, with
+    # the visual odometry's distance in it, the distance firmly too; no scale to learn.
+    params:
+      odometry: topic
+      odom_frame: fused_odom
+      tf_odom_frame: odom
+      save_to: "${maps}"
+      slam: {local: {refine_towards: odometry, rotation_weight: 200, translation_weight: 20,
+                     prior_distance_weight: 1.0},
+             submaps: {grid: {hit_margin: 0.2}}}
+    remap: {odom: fused/odom, map: slam/map, map_binary: slam/map_binary, pose: slam/pose, path: slam/path}

@@ -42,7 +42,6 @@ __all__ = ["FrameResult", "RigError", "StereoOdometry", "StereoRig", "VisualOdom
 
 _TO_GREY = {"rgb8": cv2.COLOR_RGB2GRAY, "bgr8": cv2.COLOR_BGR2GRAY, "rgba8": cv2.COLOR_RGBA2GRAY,
             "bgra8": cv2.COLOR_BGRA2GRAY}
-_RATE_LIMIT_S = 5.0
 
 
 class VisualOdometry(Plugin):
@@ -73,7 +72,6 @@ class VisualOdometry(Plugin):
         self.base_from_cam: RigidTransform | None = None
         self.last: tuple[int, RigidTransform, np.ndarray] | None = None   # stamp, base pose, covariance
         self.last_stamp = -1
-        self._said: dict[str, float] = {}
         self.frames = self.rejected = 0
         self.busy_s = 0.0
         self.tf  # listen from the start: a replay sends the static transforms once, before the first pair
@@ -82,13 +80,6 @@ class VisualOdometry(Plugin):
         if self.frames:
             self.log.info("%d pairs, %d rejected, %.1f ms per pair", self.frames, self.rejected,
                           1000 * self.busy_s / self.frames)
-
-    def say(self, what: str, fmt: str, *args, level: str = "warning") -> None:
-        """Log ``what`` at most every few seconds: a bad stream must not flood the log."""
-        now = time.monotonic()
-        if now - self._said.get(what, -1e9) >= _RATE_LIMIT_S:
-            self._said[what] = now
-            getattr(self.log, level)(fmt, *args)
 
     # -- inputs ---------------------------------------------------------------------------------
     def on_left_info(self, msg: CameraInfo) -> None:

@@ -1,0 +1,160 @@
+"""Odometry whose heading comes from one source and whose distance from another.
+
+A rover's wheels slip (Sojourner's, and ours, by a few %), so wheel odometry's distance runs long;
+its gyro heading holds to a fraction of a degree. Stereo visual odometry measures the distance
+driven from the ground's texture, slip or not (the Mars Exploration Rovers' reason to carry it),
+but turns its heading by the small errors of each pair. This node takes the best of each, as
+robot_localization is told which state variables to take from which sensor: at each sample of
+``translation`` (the visual odometry) the displacement since its previous sample, in its own
+body frame, is turned by ``heading``'s yaw (the gyro odometry) at that previous sample and added;
+the heading is ``heading``'s. Where ``translation`` goes silent for longer than ``max_gap_s``
+(the camera stopped, a pair failed), ``heading``'s own displacement over the gap is used instead,
+and that is said.
+
+The output (``odom``, frame ``odom_frame``, default ``fused_odom``) is published at the
+translation's stamps, once ``heading`` covers them: the SLAM's prior (``odometry: topic``).
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_left
+from collections import deque
+
+from pydantic import BaseModel, Field
+
+from sojourn.core.plugin import Input, Output, Plugin
+from sojourn.schemas import Header, Odometry, Pose, Quaternion, Vector3
+from sojourn.schemas.nav import PoseWithCovariance
+
+Planar = tuple[int, float, float, float]   # stamp [ns], x, y, yaw
+
+
+def planar(msg: Odometry) -> Planar:
+    p = msg.pose.pose
+    return msg.header.stamp, p.position.x, p.position.y, p.orientation.yaw()
+
+
+def _wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+class HeadingHistory:
+    """The heading source's planar poses over the last ``keep_ns``, looked up by stamp."""
+
+    def __init__(self, keep_ns: int):
+        self.keep_ns = keep_ns
+        self.stamps: deque[int] = deque()
+        self.poses: deque[Planar] = deque()
+
+    def add(self, pose: Planar) -> bool:
+        if self.stamps and pose[0] <= self.stamps[-1]:
+            return False    # out of order or repeated: the history stays monotone
+        self.stamps.append(pose[0])
+        self.poses.append(pose)
+        while self.stamps and self.stamps[0] < pose[0] - self.keep_ns:
+            self.stamps.popleft()
+            self.poses.popleft()
+        return True
+
+    def covers(self, stamp: int) -> bool:
+        return bool(self.stamps) and self.stamps[0] <= stamp <= self.stamps[-1]
+
+    def at(self, stamp: int) -> Planar:
+        """The pose at ``stamp`` (inside the history), interpolated linearly (yaw on the circle)."""
+        i = bisect_left(self.stamps, stamp)
+        b = self.poses[i]
+        if b[0] == stamp or i == 0:
+            return b
+        a = self.poses[i - 1]
+        f = (stamp - a[0]) / (b[0] - a[0])
+        return (stamp, a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2]), _wrap(a[3] + f * _wrap(b[3] - a[3])))
+
+
+class HeadingDistanceFusion:
+    """The fused planar track: ``step(translation_pose)`` once the heading covers its stamp."""
+
+    def __init__(self, history: HeadingHistory, max_gap_ns: int):
+        self.history, self.max_gap_ns = history, max_gap_ns
+        self.last: Planar | None = None       # the previous translation sample
+        self.pose: Planar | None = None       # the fused pose at it
+        self.gaps = 0
+
+    def step(self, sample: Planar) -> Planar:
+        t = sample[0]
+        heading = self.history.at(t)
+        if self.pose is None:   # starts where the heading source is, so both frames agree at first
+            self.pose = heading
+        else:
+            t0, x0, y0, _ = self.pose
+            if t - self.last[0] > self.max_gap_ns:
+                a = self.history.at(self.last[0]) if self.history.covers(self.last[0]) else self.history.poses[0]
+                source, self.gaps = (a, heading), self.gaps + 1
+            else:
+                source = (self.last, sample)
+            (_, ax, ay, ayaw), (_, bx, by, _) = source
+            # The displacement in the source's body frame at the earlier sample, turned by the heading there.
+            c, s = math.cos(ayaw), math.sin(ayaw)
+            fx, fy = c * (bx - ax) + s * (by - ay), -s * (bx - ax) + c * (by - ay)
+            yaw0 = self.history.at(t0)[3] if self.history.covers(t0) else self.pose[3]
+            c, s = math.cos(yaw0), math.sin(yaw0)
+            self.pose = (t, x0 + c * fx - s * fy, y0 + s * fx + c * fy, heading[3])
+        self.last = sample
+        return self.pose
+
+
+class OdometryFusion(Plugin):
+    """Heading from ``heading`` (e.g. the gyro odometry), distance from ``translation`` (e.g. the
+    visual odometry), published as ``odom`` at the translation's stamps."""
+
+    class Params(BaseModel):
+        odom_frame: str = Field("fused_odom", description="frame of the fused odometry")
+        base_frame: str = Field("base_link", description="its child frame")
+        max_gap_s: float = Field(2.0, gt=0, description="a longer silence of `translation` is bridged by "
+                                                        "`heading`'s own displacement (four visual-odometry "
+                                                        "pairs at 2 Hz)")
+        keep_s: float = Field(30.0, gt=0, description="heading history kept, s: how far behind `translation` may lag")
+        max_pending: int = Field(50, ge=1, description="translation samples held for the heading at most")
+
+    inputs = {"heading": Input(Odometry, queue=200), "translation": Input(Odometry, queue=50)}
+    outputs = {"odom": Output(Odometry)}
+
+    def on_start(self) -> None:
+        p = self.params
+        self.history = HeadingHistory(int(p.keep_s * 1e9))
+        self.fusion = HeadingDistanceFusion(self.history, int(p.max_gap_s * 1e9))
+        self.pending: deque[Planar] = deque()
+        self.gaps_said = 0
+
+    def on_heading(self, msg: Odometry) -> None:
+        if self.history.add(planar(msg)):
+            self.flush()
+
+    def on_translation(self, msg: Odometry) -> None:
+        sample = planar(msg)
+        latest = self.pending[-1] if self.pending else self.fusion.last
+        if latest is not None and sample[0] <= latest[0]:
+            self.say("stale", "dropping a translation sample stamped %d, not after the last (%d)", sample[0], latest[0])
+            return
+        self.pending.append(sample)
+        if len(self.pending) > self.params.max_pending:
+            dropped = self.pending.popleft()
+            self.say("no_heading", "no heading covers the translation's stamps (the oldest held, %d, dropped): "
+                     "is the heading odometry running?", dropped[0])
+        self.flush()
+
+    def flush(self) -> None:
+        while self.pending and self.history.stamps and self.pending[0][0] <= self.history.stamps[-1]:
+            sample = self.pending.popleft()
+            if not self.history.covers(sample[0]):
+                self.say("old", "dropping a translation sample older than the heading history (%d)", sample[0])
+                continue
+            t, x, y, yaw = self.fusion.step(sample)
+            if self.fusion.gaps > self.gaps_said:
+                self.gaps_said = self.fusion.gaps
+                self.log.warning("translation silent for more than %.1f s before %.3f s: bridged by the heading "
+                                 "odometry's own displacement (%d gaps so far)", self.params.max_gap_s, t / 1e9,
+                                 self.fusion.gaps)
+            self.publish("odom", Odometry(
+                header=Header(stamp=t, frame_id=self.params.odom_frame), child_frame_id=self.params.base_frame,
+                pose=PoseWithCovariance(pose=Pose(position=Vector3(x=x, y=y), orientation=Quaternion.from_yaw(yaw)))))
