@@ -31,7 +31,7 @@ args:
   wait_for: [lidar, depth_camera, navigator]
   # Everything but the depth clouds (the cost map made from them is recorded) and the hazard map's
   # raw layers (5.8 MB a message: add hazard/layers to record them for plots).
-  record: [clock, ground_truth, joint_states, imu, tf, tf_static, odom, cmd_vel, drive, scan, stereo/odom,
+  record: [clock, ground_truth, joint_states, imu, tf, tf_static, odom, cmd_vel, drive, scan, stereo/odom, fused/odom,
            collisions, costmap, plan, plan_result, plan_request, goal, nav/**, "slam/**", log]
 plugins:
   - name: sim

@@ -33,6 +33,10 @@ class StereoConfig(_Section):
                                     "to be tracked beyond a frame or two, and would only force keyframes")
     max_row_error_px: float = Field(1.0, gt=0, description="epipolar constraint: a rectified match lies on the same row")
     max_check_error_px: float = Field(0.5, gt=0, description="left→right→left round trip must come back this close")
+    window_px: int | None = Field(None, ge=5, description="side of the left→right KLT window (None: the tracking's). "
+                                  "Both windows bias the distance, oppositely (bench/vo_scale.py: a larger stereo "
+                                  "window lengthens it, a larger tracking window shortens it; 21/21 px: 1.2–1.8 % "
+                                  "short, 11/11: within 0.5 %)")
 
 
 class TrackingConfig(_Section):

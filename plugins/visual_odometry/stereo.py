@@ -18,6 +18,8 @@ def triangulate(left: np.ndarray, right: np.ndarray, corners: np.ndarray, rig: S
                 cfg: StereoConfig, tracking: TrackingConfig) -> tuple[np.ndarray, np.ndarray]:
     """The corners that have a valid right match (M×2 float32) and their points in the left
     optical frame (M×3 float64)."""
+    if cfg.window_px is not None and cfg.window_px != tracking.window_px:
+        tracking = tracking.model_copy(update={"window_px": cfg.window_px})
     matched, good = klt(left, right, corners, None, tracking, cfg.max_check_error_px)
     d = corners[:, 0] - matched[:, 0]
     good &= np.abs(matched[:, 1] - corners[:, 1]) <= cfg.max_row_error_px
