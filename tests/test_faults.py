@@ -151,7 +151,9 @@ def test_recorder_on_a_full_disk_stops_with_a_clear_error_and_keeps_what_it_flus
                             ranges=rng.uniform(0.5, 10.0, 400).astype(np.float32))
             pub.put(codec.encode(msg))
             sent += 1
-            time.sleep(0.005)
+            # The first second slowly (~100 KiB over five flushes), so that some flush succeeds
+            # before the disk fills however loaded the machine; then fast.
+            time.sleep(0.025 if sent <= 40 else 0.005)
         rec.wait(10)
         text = out.stop()
         assert rec.returncode == 1, text
