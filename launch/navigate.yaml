@@ -55,7 +55,10 @@ plugins:
     plugin: slam
     # map → odom goes to the wheels' odom on TF (REP-105), the parent of base_link there. As in
     # navigate_lidar.yaml each match is refined towards the prior, holding its heading hard and, with
-    # the visual odometry's distance in it, the distance firmly too; no scale to learn.
+    # the visual odometry's distance in it, the distance firmly too; no scale to learn. No loop
+    # closures: with this prior (0.03–0.23 m off at nav_moderate's goals) the closures a 2D LiDAR
+    # finds among low rocks bent the estimate (offline on the same recording: 0.405 m mean at the
+    # goals with them, 0.108 m without; docs/navigation.md).
     params:
       odometry: topic
       odom_frame: fused_odom
@@ -63,5 +66,6 @@ plugins:
       save_to: "${maps}"
       slam: {local: {refine_towards: odometry, rotation_weight: 200, translation_weight: 20,
                      prior_distance_weight: 1.0},
+             loop_closure: {enabled: false},
              submaps: {grid: {hit_margin: 0.2}}}
     remap: {odom: fused/odom, map: slam/map, map_binary: slam/map_binary, pose: slam/pose, path: slam/path}

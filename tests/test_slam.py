@@ -64,12 +64,12 @@ def test_the_loop_closes_and_the_error_after_closure_is_smaller():
     assert odom_err.max() > 1.0                    # the odometer alone is metres off by the end
     assert err.mean() < 0.08 and err[-1] < 0.08, (err.mean(), err[-1])
 
-    # Without loop closure (a threshold nothing reaches) the same drive ends farther off.
-    no_loops = SlamConfig.model_validate({"loop_closure": {"threshold": 1.0}})
-    slam2, *_, truth2 = drive(no_loops)
-    assert slam2.stats.loop_closures == 0
-    err2 = errors(slam2.trajectory()[1], truth2)
-    assert err2[-1] > err[-1] and err2.mean() > err.mean()
+    # Without loop closure (switched off, or a threshold nothing reaches) the same drive ends farther off.
+    for no_loops in ({"loop_closure": {"threshold": 1.0}}, {"loop_closure": {"enabled": False}}):
+        slam2, *_, truth2 = drive(SlamConfig.model_validate(no_loops))
+        assert slam2.stats.loop_closures == 0
+        err2 = errors(slam2.trajectory()[1], truth2)
+        assert err2[-1] > err[-1] and err2.mean() > err.mean()
 
 
 def test_a_wrongly_offset_prior_is_corrected_by_matching():

@@ -23,6 +23,10 @@ from sojourn.plugins.slam.pose_graph import between, compose
 
 
 class LoopClosureConfig(Settings):
+    enabled: bool = Field(True, description="search for loop closures at all. Off where the odometry under the "
+                          "SLAM holds better than closures among few features would (launch/navigate.yaml: the "
+                          "gyro's heading with the visual odometry's distance, 0.1 m at the goals without "
+                          "closures against 0.4 m with them in nav_moderate, docs/navigation.md)")
     threshold: float = Field(0.55, ge=0, le=1, description="minimum match score (mean occupancy probability under "
                              "the scan's points, see matching.py; 0.1 none agree … 0.97 all on sure walls) of a "
                              "closure (the thesis's LoopClosureThreshold, in this score's unit)")

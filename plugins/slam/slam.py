@@ -193,7 +193,7 @@ class Slam2D:
     def _close_loops(self, node: int) -> int:
         lc = self.config.loop_closure
         nd = self.nodes[node]
-        if node % lc.every or len(nd.loop_points) < lc.min_points:
+        if not lc.enabled or node % lc.every or len(nd.loop_points) < lc.min_points:
             return 0
         gap = lc.min_node_gap or self.config.submaps.scans_per_submap
         poses = self.graph.poses()
