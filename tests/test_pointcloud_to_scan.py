@@ -310,8 +310,10 @@ def test_replay_launch_file_runs_a_recording_through_the_plugin(tmp_path):
             rec.write("rover/clock", Clock(clock=t * second), t * second)
             rec.write("rover/points", PointCloud(header=Header(stamp=t * second, frame_id="depth_camera_optical_frame"),
                                                  points=in_optical), t * second)
+    # At the recorded pace (rate 1: a cloud a second), so that a loaded machine's slower first cloud
+    # does not make the plugin's one-deep input drop the next (the launch file's rate 5 is for speed).
     run = sojourn("launch", str(ROOT / "launch" / "replay_rgbd_scan.yaml"), "--arg", f"in={source}",
-                  "--arg", f"out={out}", "--arg", f"port={bus.free_port()}", timeout=60)
+                  "--arg", f"out={out}", "--arg", f"port={bus.free_port()}", "--arg", "rate=1", timeout=60)
     assert run.returncode == 0, run.stdout
     scans = [m for k, _, _, m in read_messages(out) if k == "rover/rgbd_scan"]
     assert [s.header.stamp for s in scans] == [2 * second, 3 * second, 4 * second], run.stdout
