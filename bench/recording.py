@@ -29,8 +29,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from sojourn.core import codec, foxglove, foxglove_protobuf
-from sojourn.core.recording import McapRecorder, read_messages
+from sojourn.core import codec
+from sojourn.core.recording import McapRecorder, read_messages, record_codec
 
 ROOT = Path(__file__).resolve().parents[1]
 KINDS = {"scan": "scan", "point cloud": "points", "camera image": "left/image_raw", "depth image": "depth",
@@ -54,8 +54,7 @@ SETUPS = [("json", "zstd"), ("protobuf", "zstd"), ("protobuf", "none"), ("protob
 
 def measure(messages: list, encoding: str, compression: str, work: Path, repeat: int) -> dict[str, float]:
     """Per message: write, decode and read ms, bytes on disk."""
-    codec_ = foxglove_protobuf if encoding == "protobuf" and foxglove_protobuf.has_form(
-        messages[0][1].__type_name__) else foxglove
+    codec_ = record_codec(messages[0][1].__type_name__, encoding)
     path, write, decode, read = work / f"kind.{encoding}.{compression}.mcap", [], [], []
     records = [codec_.to_record(m)[2] for _, m in messages]
     type_name = messages[0][1].__type_name__

@@ -7,12 +7,12 @@ default (:mod:`sojourn.core.foxglove_protobuf`: arrays as raw bytes) or as JSON 
 ``encoding="json"`` (:mod:`sojourn.core.foxglove`); every other type as the JSON of its model. A
 payload whose type this process does not know, or that fails validation, is kept as its raw wire
 bytes (message encoding ``sojourn``), so nothing received is lost. Either way the Foxglove app
-opens the file, and ``read_messages`` gives back the exact messages. ``log_time`` is the receive time on the run's clock, ``publish_time``
-the header stamp.
+opens the file, and ``read_messages`` gives back the exact messages. ``log_time`` is the receive
+time on the run's clock, ``publish_time`` the header stamp.
 
-Chunks are zstd-compressed and closed at least every ``flush_period_s``, so a recorder that is
-killed loses about that much; :func:`read_messages` reads such a file (it has no footer) up to
-its last complete chunk and warns instead of failing.
+Chunks are compressed (lz4 by default, zstd or none) and closed at least every
+``flush_period_s``, so a recorder that is killed loses about that much; :func:`read_messages`
+reads such a file (it has no footer) up to its last complete chunk and warns instead of failing.
 """
 
 from __future__ import annotations
@@ -29,18 +29,17 @@ from importlib import metadata as _pkg
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
+import lz4.frame
 import zenoh
 import zstandard
-from mcap.data_stream import RecordBuilder
-import lz4.frame
-from zlib_ng import zlib_ng
+from mcap.data_stream import ReadDataStream, RecordBuilder
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message as McapMessage, Metadata, Schema
-from mcap.data_stream import ReadDataStream
-from mcap.opcode import Opcode
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
+from zlib_ng import zlib_ng
 
 from sojourn.core import bus, codec, foxglove, foxglove_protobuf
 from sojourn.core.clock import CLOCK_KEY
@@ -61,6 +60,20 @@ ENCODINGS = ("protobuf", "json")  # how the types with a Foxglove form are writt
 # Chunk compression: lz4 decompresses 5-13x faster than zstd, which saves only ~12 % on a depth
 # cloud (float coordinates hardly compress); zstd makes JSON and images smaller. Foxglove opens all.
 COMPRESSIONS = {"lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD, "none": CompressionType.NONE}
+
+
+_CODECS = {foxglove.ENCODING: foxglove, foxglove_protobuf.ENCODING: foxglove_protobuf}
+
+
+def record_codec(type_name: str, encoding: str = "protobuf"):
+    """The module that writes ``type_name`` in a recording of ``encoding``: protobuf for a type
+    with a Foxglove form when the recording is protobuf, JSON otherwise. Both have ``to_record``
+    and ``from_record``."""
+    return foxglove_protobuf if encoding == "protobuf" and foxglove_protobuf.has_form(type_name) else foxglove
+
+
+def _strings(metadata: dict[str, Any]) -> dict[str, str]:
+    return {str(k): str(v) for k, v in metadata.items()}
 
 
 class RecordingError(RuntimeError):
@@ -146,7 +159,7 @@ class McapRecorder:
             with self._lock, self._guard():
                 self._writer.start(library=_library())
                 if metadata:
-                    self._writer.add_metadata("sojourn", {str(k): str(v) for k, v in metadata.items()})
+                    self._writer.add_metadata("sojourn", _strings(metadata))
                 self._writer.flush()  # a recorder killed at once still leaves a readable file
         except RecordingError:
             self._close_file()
@@ -163,8 +176,7 @@ class McapRecorder:
         self._add_message(key, msg, log_time, stamp if isinstance(stamp, int) and stamp > 0 else log_time)
 
     def _add_message(self, key: str, msg: Message, log_time: int, publish_time: int) -> None:
-        codec_ = (foxglove_protobuf if self.encoding == "protobuf" and foxglove_protobuf.has_form(msg.__type_name__)
-                  else foxglove)
+        codec_ = record_codec(msg.__type_name__, self.encoding)
         schema_name, schema, data = codec_.to_record(msg)
         self._add(key, msg.__type_name__, codec_.ENCODING, schema_name, codec_.SCHEMA_ENCODING, schema,
                   data, log_time, publish_time)
@@ -172,7 +184,7 @@ class McapRecorder:
     def add_metadata(self, name: str, metadata: dict[str, Any]) -> None:
         """A metadata record (name, string map), as ``sojourn info`` shows them."""
         with self._lock, self._guard():
-            self._writer.add_metadata(name, {str(k): str(v) for k, v in metadata.items()})
+            self._writer.add_metadata(name, _strings(metadata))
 
     def write_payload(self, key: str, payload: bytes, log_time_ns: int | None = None) -> bool:
         """Record a wire payload; False (and a warning once per key) if it is no sojourn message."""
@@ -469,9 +481,9 @@ def _topic_filter(topics: Iterable[str] | None) -> Callable[[str], bool]:
 
 def _decode(records: _Records, channel: Channel, data: bytes) -> Message:
     type_name = channel.metadata.get(TYPE_KEY, "")
-    if channel.message_encoding in (foxglove.ENCODING, foxglove_protobuf.ENCODING):
+    codec_ = _CODECS.get(channel.message_encoding)
+    if codec_ is not None:
         schema = records.schemas.get(channel.schema_id)
-        codec_ = foxglove if channel.message_encoding == foxglove.ENCODING else foxglove_protobuf
         return codec_.from_record(type_name, data, schema.name if schema else None)
     if channel.message_encoding == RAW_ENCODING:
         return codec.decode(data)
