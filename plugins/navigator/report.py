@@ -152,8 +152,12 @@ class NavRun:
         end = np.array([min(max(r.end_ns, int(tr.stamps[0])), int(tr.stamps[-1]))])
         truth_end = tr.at(end).positions[0, :2]
         est = self.estimate
-        if est.stamps[0] <= end[0] <= est.stamps[-1]:
-            r.arrival_error_m = float(np.hypot(*(est.at(end).positions[0, :2] - truth_end)))
+        # A run that exits as its last goal succeeds records no estimate after that instant: score
+        # the last one then, against the truth of its own stamp (the rover is stopping, < 1 s).
+        at = end if end[0] <= est.stamps[-1] else np.array([int(est.stamps[-1])])
+        if est.stamps[0] <= at[0] and end[0] - at[0] <= 1_000_000_000:
+            truth_at = tr.at(np.array([min(int(at[0]), int(tr.stamps[-1]))])).positions[0, :2]
+            r.arrival_error_m = float(np.hypot(*(est.at(at).positions[0, :2] - truth_at)))
         r.miss_m = float(math.hypot(r.goal[0] - truth_end[0], r.goal[1] - truth_end[1]))
         r.collisions = sum(1 for s, _, _, kind, _ in self.collisions if kind == "body" and r.start_ns <= s <= r.end_ns)
 
