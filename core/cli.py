@@ -49,7 +49,7 @@ def cmd_run(a: argparse.Namespace) -> int:
 
 
 def cmd_foxglove(a: argparse.Namespace) -> int:
-    params = {"host": a.host, "port": a.port, **({"topics": a.topics} if a.topics else {}),
+    params = {"host": a.host, "port": a.port, "encoding": a.encoding, **({"topics": a.topics} if a.topics else {}),
               **({"robot_model": a.urdf} if a.urdf else {})}
     return cmd_run(argparse.Namespace(plugin="foxglove_bridge", param=[], remap=[], params_json=json.dumps(params),
                                       remap_json="{}", name="foxglove", namespace=a.namespace, connect=a.connect,
@@ -466,6 +466,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     fx.add_argument("--host", default="127.0.0.1", help="address to listen on (0.0.0.0: the LAN; default loopback)")
     fx.add_argument("--topics", action="append", metavar="PATTERN", help="key expression to serve, in the "
                     "namespace (repeatable; default every key)")
+    fx.add_argument("--encoding", choices=["protobuf", "json"], default="protobuf",
+                    help="scans, clouds, images, TF, grids, paths, poses, logs in Foxglove's protobuf schemas "
+                    "(default, as recordings) or as JSON; other types are JSON")
     fx.add_argument("--urdf", metavar="FILE", help="draw this URDF's links in the 3D panel (e.g. plugins/sim/rover.urdf)")
     fx.add_argument("--clock", choices=["wall", "sim"], default="wall")
     _bus_args(fx)

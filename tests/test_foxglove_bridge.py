@@ -1,5 +1,6 @@
 """The Foxglove bridge over a real socket: a WebSocket client speaking Foxglove's protocol (foxglove.sdk.v1)
-sees the graph's channels, subscribes, decodes a scan with the advertised schema, and publishes a
+sees the graph's channels, subscribes, decodes a scan with the advertised schema (Foxglove's protobuf
+LaserScan, or its JSON form with ``--encoding json``), and publishes a
 goal that reaches the bus typed and validated; what it may not publish, or sends malformed, is
 refused without a crash."""
 
@@ -11,8 +12,11 @@ import socket
 import struct
 from pathlib import Path
 
+import base64
+
 import jsonschema
 import pytest
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 from conftest import Collector, launched, wait_for
 from helpers_recording import FOXGLOVE_SCHEMAS
@@ -58,7 +62,10 @@ async def _session(url: str, namespace: str) -> dict:
             frame = await asyncio.wait_for(ws.recv(), 20)
             if isinstance(frame, bytes) and frame[0] == 0x01:
                 sub_id, log_time = struct.unpack_from("<IQ", frame, 1)
-                out["scan" if sub_id == 7 else "model"] = json.loads(frame[13:])
+                if sub_id == 7:
+                    out["scan"] = frame[13:]
+                else:
+                    out["model"] = json.loads(frame[13:])
         # A goal as Foxglove's 3D panel sends one (a PoseInFrame), a malformed one, and one on a
         # topic the bridge does not take.
         await ws.send(json.dumps({"op": "advertise", "channels": [
@@ -82,10 +89,12 @@ def test_a_websocket_client_sees_subscribes_decodes_and_publishes_a_goal(tmp_pat
         goals = Collector(run.session, f"{namespace}/goal", PoseStamped)
         out = asyncio.run(_session(f"ws://127.0.0.1:{ws_port}", namespace))
         scan_channel = out["channels"][f"{namespace}/scan"]
-        assert scan_channel["encoding"] == "json" and scan_channel["schemaName"] == "foxglove.LaserScan"
-        # The scan decodes and validates against the schema the bridge advertised.
-        jsonschema.validate(out["scan"], json.loads(scan_channel["schema"]))
-        assert len(out["scan"]["ranges"]) > 10 and out["scan"]["frame_id"]
+        assert scan_channel["encoding"] == "protobuf" and scan_channel["schemaName"] == "foxglove.LaserScan"
+        # The scan decodes with the schema the bridge advertised (a FileDescriptorSet, base64 in the
+        # advertisement): Foxglove's LaserScan fields, filled.
+        scan = _decoded(out["scan"], scan_channel)
+        assert len(scan.ranges) > 10 and scan.frame_id == "laser" and scan.timestamp.seconds > 0
+        assert scan.end_angle > scan.start_angle and all(r > 0 for r in scan.ranges)
         assert out["channels"][f"{namespace}/foxglove/robot_model"]["schemaName"] == "foxglove.SceneUpdate"
         assert {e["frame_id"] for e in out["model"]["entities"]} >= {"base_link", "wheel_link_rear_right"}
         wait_for(lambda: len(goals) >= 1, timeout=10, what="the goal on the bus")
@@ -96,6 +105,16 @@ def test_a_websocket_client_sees_subscribes_decodes_and_publishes_a_goal(tmp_pat
     assert "refused a sojourn/PoseStamped" in run.out and "may not publish on" in run.out
     assert "Traceback" not in run.out
     assert "[launch]   foxglove" in run.out and "exit 0" in run.out.split("[launch]   foxglove")[1].splitlines()[0]
+
+
+def _decoded(data: bytes, channel: dict):
+    assert channel["schemaEncoding"] == "protobuf"
+    files = descriptor_pb2.FileDescriptorSet.FromString(base64.b64decode(channel["schema"]))
+    pool = descriptor_pool.DescriptorPool()
+    for f in files.file:
+        pool.Add(f)
+    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(channel["schemaName"]))
+    return cls.FromString(data)
 
 
 async def _advertised(url: str) -> dict:
@@ -117,11 +136,14 @@ def test_sojourn_foxglove_serves_a_running_graph_on_loopback(tmp_path, namespace
     body = "plugins:\n  - name: scanner\n    plugin: synthetic_scan\n"
     with launched(tmp_path, namespace, port, body, "scanner"):
         bridge = start("foxglove", "--port", str(ws_port), "--connect", f"tcp/127.0.0.1:{port}", "-n", namespace,
-                       "--topics", "scan")
+                       "--topics", "scan", "--encoding", "json")
         try:
             wait_for(lambda: _listening(ws_port), timeout=20, what="the bridge's port")
             channels = asyncio.run(_advertised(f"ws://127.0.0.1:{ws_port}"))
             assert list(channels) == [f"{namespace}/scan"]          # --topics: the scan alone
+            scan = channels[f"{namespace}/scan"]
+            assert (scan["encoding"], scan["schemaEncoding"], scan["schemaName"]) == ("json", "jsonschema",
+                                                                                    "foxglove.LaserScan")
         finally:
             out = stop_launcher(bridge)
     assert f"ws://127.0.0.1:{ws_port}" in out and "Traceback" not in out

@@ -1,11 +1,13 @@
 """The graph, live in the Foxglove app: a Foxglove WebSocket server (the maintained
 ``foxglove-sdk``'s) that serves the bus's topics and takes a viewer's goals back.
 
-Each key the bridge hears becomes a channel with the schema and JSON form the recorder writes
-(``sojourn.core.foxglove``: Foxglove's own schemas where there is one — FrameTransforms, LaserScan,
-PointCloud, Grid, PosesInFrame, Log — so the 3D panel draws them, and the sojourn message's JSON
-Schema elsewhere); a key silent for ``idle_s`` is withdrawn, and comes back with its next message.
-Messages are made into JSON only for channels a viewer subscribes to; a slow viewer loses its oldest messages
+Each key the bridge hears becomes a channel with the schema and form the recorder writes
+(``sojourn.core.recording.record_codec``): Foxglove's own protobuf schemas where there is a
+Foxglove form — FrameTransforms, LaserScan, PointCloud, RawImage, Grid, PosesInFrame, Log — so the
+3D panel draws them and an image or a cloud travels as its bytes, not base64; the sojourn
+message's JSON Schema elsewhere (``encoding: json`` serves everything as JSON). A key silent for
+``idle_s`` is withdrawn, and comes back with its next message.
+Messages are encoded only for channels a viewer subscribes to; a slow viewer loses its oldest messages
 (the server's ``backlog`` per client) and the bus side keeps ``queue`` per key, dropping the
 oldest (counted by the node runtime): the graph never waits for a viewer.
 
@@ -24,11 +26,14 @@ import threading
 import time
 
 import foxglove
+from typing import Literal
+
 from pydantic import BaseModel, Field, ValidationError
 
 from sojourn.core import bus, codec, foxglove as forms
 from sojourn.core.message import message_type
 from sojourn.core.plugin import Plugin
+from sojourn.core.recording import record_codec
 
 
 class FoxgloveBridge(Plugin):
@@ -45,6 +50,9 @@ class FoxgloveBridge(Plugin):
         idle_s: float = Field(10.0, gt=0, description="a key silent this long (wall s) is withdrawn")
         queue: int = Field(50, ge=1, description="messages kept per key expression on the bus side")
         backlog: int = Field(1024, ge=1, description="messages kept per viewer; the oldest go first")
+        encoding: Literal["protobuf", "json"] = Field("protobuf", description="how the types with a Foxglove form "
+                                                      "are served (the rest is JSON): protobuf, as the recorder "
+                                                      "writes them, or JSON for a viewer that reads only that")
         robot_model: str = Field("", description="a URDF file: its links' boxes and cylinders as a SceneUpdate "
                                  "on <namespace>/foxglove/robot_model, each locked to its link's TF frame")
 
@@ -78,7 +86,8 @@ class FoxgloveBridge(Plugin):
     def on_payload(self, payload: bytes, key: str, receive_ns: int) -> None:
         try:
             type_name = codec.peek_type(payload)
-            name, schema = forms.schema_for(type_name)
+            writer = record_codec(type_name, self.params.encoding)
+            name, schema = writer.schema_for(type_name)
         except (codec.DecodeError, KeyError):
             return                                  # not a sojourn message, or a type this process lacks
         with self._lock:
@@ -86,20 +95,20 @@ class FoxgloveBridge(Plugin):
             if entry is None or entry[1] != type_name:
                 if entry is not None:
                     entry[0].close()
-                channel = foxglove.Channel(key, schema=foxglove.Schema(name=name, encoding=forms.SCHEMA_ENCODING,
+                channel = foxglove.Channel(key, schema=foxglove.Schema(name=name, encoding=writer.SCHEMA_ENCODING,
                                                                        data=schema),
-                                           message_encoding=forms.ENCODING, context=self.context,
+                                           message_encoding=writer.ENCODING, context=self.context,
                                            metadata={"sojourn_type": type_name})
             else:
                 channel = entry[0]
             self._channels[key] = (channel, type_name, time.monotonic())
         if not channel.has_sinks():
-            return                                  # advertised, but no viewer subscribes: no JSON to make
+            return                                  # advertised, but no viewer subscribes: nothing to encode
         try:
             msg = codec.decode(payload)
         except codec.DecodeError:
             return
-        data = forms.to_record(msg)[2]
+        data = writer.to_record(msg)[2]
         stamp = getattr(getattr(msg, "header", None), "stamp", 0)
         channel.log(data, log_time=stamp if isinstance(stamp, int) and stamp > 0 else receive_ns)
 
