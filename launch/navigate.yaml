@@ -40,11 +40,6 @@ plugins:
     params: {world: "${world}", rate_hz: "${camera_hz}"}
   - name: visual_odometry
     plugin: visual_odometry
-    # An 11-px KLT window, not the default 21: on the ground a window's texture stretches between
-    # frames and its disparity changes across it, and the larger window measures the distance
-    # 1.2–1.8 % short (5 figure-eight seeds, bench/vo_scale.py); 11 px: within 0.5 %. The default stays
-    # until the mission's table over seeds is made again with it.
-    params: {vo: {tracking: {window_px: 11}}}
   - name: odometry_fusion
     plugin: odometry_fusion
     # The SLAM's prior: the heading of the gyro odometry (a few hundredths of a degree over a run)

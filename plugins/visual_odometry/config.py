@@ -42,7 +42,10 @@ class StereoConfig(_Section):
 class TrackingConfig(_Section):
     """Pyramidal Lucas–Kanade tracking of the keyframe's corners into each new left image."""
 
-    window_px: int = Field(21, ge=5, description="side of the KLT window")
+    window_px: int = Field(11, ge=5, description="side of the KLT window. 11, not OpenCV's usual 21: on the "
+                           "ground a window's texture stretches between frames and its disparity changes across "
+                           "it, and a 21-px window measured the distance 1.5 % short (0.9848 over 5 figure-eight "
+                           "seeds, bench/vo_scale.py), 11 px 0.2 % (0.9977)")
     levels: int = Field(3, ge=0, le=6, description="pyramid levels above the image (covers shifts of ~2^levels·window/2)")
     max_check_error_px: float = Field(1.0, gt=0, description="forward–backward consistency: a track whose "
                                       "backward tracking misses its start by more is dropped")
