@@ -6,8 +6,11 @@ corrects the pose at that goal: it bounds from below what the live estimate coul
 
     .venv/bin/python bench/nav_localisation.py runs/demo/nav/navigate.mcap
     .venv/bin/python bench/nav_localisation.py runs/bench_nav/*.mcap --variant 'no scale=odometry_scale.estimate=false'
+    .venv/bin/python bench/nav_localisation.py runs/bench_nav_final/*.mcap --launch launch/navigate.yaml \
+        --variant 'closures=loop_closure.enabled=true'
 
-Every variant starts from navigate_lidar.yaml's SLAM settings (BASE); `--variant NAME=K=V[,K=V]` adds one.
+Every variant starts from the SLAM settings and the odometry of the launch file's `slam` plugin
+(--launch, navigate_lidar.yaml by default); `--variant NAME=K=V[,K=V]` adds one.
 """
 
 from __future__ import annotations
@@ -22,16 +25,22 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-#: navigate_lidar.yaml's slam settings.
-BASE = ["local.refine_towards=odometry", "local.rotation_weight=200", "local.translation_weight=5",
-        "local.prior_distance_weight=1.0", "odometry_scale.estimate=true", "submaps.grid.hit_margin=0.2"]
-VARIANTS = {"navigate_lidar": [], "without the scale": ["odometry_scale.estimate=false"]}
+ROOT = Path(__file__).resolve().parents[1]
 
 
-def trajectory(recording: Path, settings: list[str], out: Path) -> tuple[np.ndarray, np.ndarray]:
+def launch_slam(launch: Path, namespace: str = "rover") -> tuple[dict, str]:
+    """The launch file's `slam` plugin: its SLAM settings and the odometry key it reads."""
+    import yaml
+    doc = yaml.safe_load(launch.read_text())
+    [slam] = [p for p in doc["plugins"] if p.get("plugin") == "slam"]
+    odom = slam.get("remap", {}).get("odom", "odom")
+    return slam.get("params", {}).get("slam", {}), f"{namespace}/{odom}"
+
+
+def trajectory(recording: Path, config: Path, odom: str, settings: list[str], out: Path) -> tuple[np.ndarray, np.ndarray]:
     args = [a for s in settings for a in ("--set", s)]
-    subprocess.run([sys.executable, "-m", "sojourn.core.cli", "slam", "run", str(recording), "-o", str(out), *args],
-                   check=True, stdout=subprocess.DEVNULL)
+    subprocess.run([sys.executable, "-m", "sojourn.core.cli", "slam", "run", str(recording), "-o", str(out),
+                    "--config", str(config), "--odom", odom, *args], check=True, stdout=subprocess.DEVNULL)
     tum = np.loadtxt(out / "trajectory.tum", ndmin=2)
     return (tum[:, 0] * 1e9).astype(np.int64), tum[:, 1:3]
 
@@ -40,15 +49,19 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("recordings", nargs="+", type=Path)
     ap.add_argument("--variant", action="append", default=[], metavar="NAME=K=V[,K=V]")
-    ap.add_argument("--no-defaults", action="store_true", help="only navigate_lidar's setting and the --variant ones")
+    ap.add_argument("--launch", type=Path, default=ROOT / "launch" / "navigate_lidar.yaml")
     a = ap.parse_args()
-    variants = {"navigate_lidar": []} if a.no_defaults else dict(VARIANTS)
+    import yaml
+    settings, odom = launch_slam(a.launch)
+    variants = {a.launch.stem: []}
     for v in a.variant:
         name, _, sets = v.partition("=")
         variants[name] = sets.split(",")
     from sojourn.plugins.navigator.report import NavRun
     print(f"{'recording':<14}{'setting':<22}{'arrival error at each goal [m]':<48}{'mean':>7}{'max':>7}")
     with tempfile.TemporaryDirectory() as tmp:
+        config = Path(tmp) / "slam.yaml"
+        config.write_text(yaml.safe_dump(settings))
         for rec in a.recordings:
             run = NavRun.read(rec)
             goals = run.goals()
@@ -56,7 +69,7 @@ def main() -> None:
             truth = run.truth.at(ends).positions[:, :2]          # in map
             rows = {"live (recorded)": np.array([g.arrival_error_m for g in goals])}
             for name, extra in variants.items():
-                stamps, xy = trajectory(rec, BASE + extra, Path(tmp) / f"{rec.stem}-{len(rows)}")
+                stamps, xy = trajectory(rec, config, odom, extra, Path(tmp) / f"{rec.stem}-{len(rows)}")
                 est = np.column_stack([np.interp(ends, stamps, xy[:, 0]), np.interp(ends, stamps, xy[:, 1])])
                 rows[name] = np.hypot(*(est - truth).T)
             for name, e in rows.items():

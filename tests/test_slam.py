@@ -72,6 +72,19 @@ def test_the_loop_closes_and_the_error_after_closure_is_smaller():
         assert err2[-1] > err[-1] and err2.mean() > err.mean()
 
 
+def test_closures_beyond_the_priors_drift_are_refused_and_those_within_it_go_in():
+    # The drive's odometer drifts metres over 52 m: closures that correct it are beyond a drift of
+    # 0.2 % per metre, within one of 10 % per metre (and 3° per metre).
+    tight = {"loop_closure": {"drift_per_m": 0.002}}
+    loose = {"loop_closure": {"drift_per_m": 0.1, "drift_angle_per_m": math.radians(3.0)}}
+    refused, *_, truth_refused = drive(SlamConfig.model_validate(tight))
+    assert refused.stats.loop_closures == 0 and refused.stats.loops_beyond_drift >= 1
+    taken, *_, truth_taken = drive(SlamConfig.model_validate(loose))
+    assert taken.stats.loop_closures >= 1 and taken.stats.loops_beyond_drift == 0
+    err_taken, err_refused = errors(taken.trajectory()[1], truth_taken), errors(refused.trajectory()[1], truth_refused)
+    assert err_taken.mean() < 0.08 and err_refused[-1] > err_taken[-1] and err_refused.mean() > err_taken.mean()
+
+
 def test_a_wrongly_offset_prior_is_corrected_by_matching():
     world, rng = World(3), np.random.default_rng(3)
     truth = loop_path(400)[:12]

@@ -70,7 +70,8 @@ def cmd_slam_run(a: argparse.Namespace) -> int:
         print(f"sojourn slam: {e}", file=sys.stderr)
         return 1
     print(f"{summary['scans_added']} of {summary['scans_in']} scans added, {summary['loop_closures']} loop "
-          f"closures ({summary['loops_rejected']} rejected); {summary['duration_s']:.0f} s of data in "
+          f"closures ({summary['loops_rejected']} rejected, {summary.get('loops_beyond_drift', 0)} beyond the prior's drift); "
+          f"{summary['duration_s']:.0f} s of data in "
           f"{summary['wall_s']:.1f} s ({summary['real_time_factor']}x real time)")
     print(f"wrote {a.output}/trajectory.tum, map.pgm, map.yaml, map.png, summary.yaml")
     return 0

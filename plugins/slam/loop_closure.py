@@ -8,6 +8,10 @@ while matches fooled by a repeating or half-seen place ask for different ones. I
 ``min_agreeing`` candidates from recent scans agree on it (the idea of group verification, as in
 Olson's single-cluster graph partitioning, 2009, kept to its simplest form). Behind this stay the
 robust loss and the removal of closures still far off after solving.
+
+Where the odometry under the SLAM is better than such closures (a gyro's heading with a visual
+odometry's distance), ``drift_per_m`` bounds a correction by the drift that odometry could have
+gathered since the submap was made: a larger one is the match's error, not the odometry's.
 """
 
 from __future__ import annotations
@@ -55,6 +59,17 @@ class LoopClosureConfig(Settings):
     min_agreeing: int = Field(2, ge=1, description="candidates that must agree on a real correction (1: no check)")
     pending_scans: int = Field(20, ge=1, description="a candidate waits this many added scans for confirmation")
     max_error: float = Field(5.0, gt=0, description="a closure still this many σ off after solving is removed")
+    drift_per_m: float | None = Field(None, gt=0, description="the prior's drift, m per m driven: a closure "
+                                      "whose correction moves the scan further than drift_floor + this × the "
+                                      "distance driven since the submap's first scan is refused, as the "
+                                      "odometry under the SLAM could not have drifted so far. For an odometry "
+                                      "better than closures among few features are (launch/navigate.yaml: the "
+                                      "gyro's heading with the visual odometry's distance, ~0.2 % of the distance "
+                                      "at nav_moderate's goals). None: no such check")
+    drift_floor: float = Field(0.1, ge=0, description="… m allowed however short the distance (the scan match's own error)")
+    drift_angle_per_m: float = Field(math.radians(0.05), ge=0, description="… and the heading's drift, rad per "
+                                     "m, with drift_angle_floor; checked only with drift_per_m set")
+    drift_angle_floor: float = Field(math.radians(1.0), ge=0, description="… rad allowed however short the distance")
 
 
 @dataclass
@@ -86,6 +101,14 @@ class Verifier:
     def agree(self, a: np.ndarray, b: np.ndarray) -> bool:
         d = between(a, b)
         return math.hypot(d[0], d[1]) <= self.config.agreement_distance and abs(d[2]) <= self.config.agreement_angle
+
+    def within_drift(self, candidate: Candidate, driven_m: float) -> bool:
+        """Whether the correction is one the prior's drift over ``driven_m`` could explain."""
+        cfg, c = self.config, candidate.correction
+        if cfg.drift_per_m is None:
+            return True
+        return (math.hypot(c[0], c[1]) <= cfg.drift_floor + cfg.drift_per_m * driven_m
+                and abs(c[2]) <= cfg.drift_angle_floor + cfg.drift_angle_per_m * driven_m)
 
     def offer(self, candidate: Candidate) -> list[Candidate]:
         cfg = self.config

@@ -86,6 +86,7 @@ class Stats:
     loop_closures: int = 0
     loops_ambiguous: int = 0
     loops_rejected: int = 0
+    loops_beyond_drift: int = 0
     odometry_gaps: int = 0
     odometry_scale: float = 1.0
     extra: dict = field(default_factory=dict)
@@ -101,6 +102,7 @@ class Slam2D:
         self.verifier = Verifier(c.loop_closure)
         self.odometry_scale = OdometryScale(c.odometry_scale)
         self._closed_at: dict[int, int] = {}          # submap index → node of its last closure
+        self._driven: list[float] = []                # per node: the distance driven to it (local SLAM), m
 
     # -- the algorithm -------------------------------------------------------------------------
     def add_scan(self, stamp: int, scan: Scan, odom: np.ndarray | None) -> AddResult:
@@ -188,6 +190,8 @@ class Slam2D:
                 self.stats.odometry_gaps += 1
         self.graph.update()
         self.nodes.append(Node(stamp, local, odom, scan, sparse))
+        self._driven.append(self._driven[-1] + math.hypot(*between(self.nodes[-2].local, local)[:2])
+                            if len(self.nodes) > 1 else 0.0)
         return i
 
     def _close_loops(self, node: int) -> int:
@@ -209,6 +213,10 @@ class Slam2D:
         accepted = []
         for _, index in sorted(near)[:lc.max_submaps]:
             candidate = self._match_submap(node, self.submaps.all[index], poses)
+            if candidate is not None and not self.verifier.within_drift(
+                    candidate, self._driven[node] - self._driven[candidate.submap_node]):
+                self.stats.loops_beyond_drift += 1
+                candidate = None
             if candidate is not None:
                 accepted += self.verifier.offer(candidate)
                 self._closed_at.update({c.submap: node for c in accepted})
