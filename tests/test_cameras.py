@@ -19,6 +19,10 @@ from sojourn.plugins.depth_camera import (
 from sojourn.plugins.depth_camera.sample import colorize_depth, write_png
 from sojourn.plugins.mars_world import build_meshes, raycasting_scene
 from sojourn.plugins.stereo_camera import OCTAVES, StereoCamera, StereoRenderer, albedo, value_noise
+from sojourn.plugins.stereo_camera.exposure import Exposure
+
+#: A noiseless sensor at a fixed gain: images that are a function of the scene alone.
+IDEAL = Exposure(auto=False, full_well_e=None, read_noise_dn=0.0)
 from sojourn.schemas import CameraInfo, Header, Image, PointCloud
 
 ROCK, ROCK_R = np.array([5.0, 0.0, 0.0]), 1.0  # TINY's rock: a sphere centred on the flat ground
@@ -194,7 +198,7 @@ def disparity(left: np.ndarray, right: np.ndarray, max_shift: int = 30) -> float
 
 @pytest.mark.parametrize("distance", [1.0, 2.5])
 def test_stereo_pair_of_a_wall_shows_the_disparity_fx_b_over_d(distance):
-    params = StereoCamera.Params(mount_xyz=(0.0, 0.0, 0.0), tilt_deg=0.0, noise_sigma=0.0)
+    params = StereoCamera.Params(mount_xyz=(0.0, 0.0, 0.0), tilt_deg=0.0, exposure=IDEAL)
     cam = StereoRenderer(wall_scene(distance), params)
     images = cam.render(RigidTransform.identity())
     assert images["left"].shape == (400, 424) and images["left"].dtype == np.uint8
@@ -204,7 +208,8 @@ def test_stereo_pair_of_a_wall_shows_the_disparity_fx_b_over_d(distance):
 
 
 def test_stereo_texture_is_fixed_to_the_world(tiny_scene):
-    params = StereoCamera.Params(noise_sigma=0.0, tilt_deg=25.0, width=212, height=200)
+    # The rover's own shadow moves with it: left out, as it would differ between the two poses.
+    params = StereoCamera.Params(exposure=IDEAL, rover_shadow_box=None, tilt_deg=25.0, width=212, height=200)
     cam = StereoRenderer(tiny_scene, params)
     a_pose = RigidTransform.from_xyz_yaw(-2.0, 0.0, 0.065, 0.0)
     b_pose = RigidTransform.from_xyz_yaw(-1.7, 0.2, 0.065, math.radians(10))
@@ -283,7 +288,8 @@ def test_stereo_camera_infos_and_sun_shading(tiny_scene):
     l_o, r_o = cam.base_from_optical["left"].translation, cam.base_from_optical["right"].translation
     assert np.allclose(l_o - r_o, [0, 0.064, 0])
     # The rock's sunlit side is brighter than its shadowed side (the sun in the north here).
-    sunny = StereoRenderer(tiny_scene, StereoCamera.Params(sun_azimuth_deg=90, noise_sigma=0, tilt_deg=0))
+    sunny = StereoRenderer(tiny_scene, StereoCamera.Params(sun_azimuth_deg=0, sun_elevation_deg=40, exposure=IDEAL,
+                                                          tilt_deg=0))
     image = sunny.render(RigidTransform.from_xyz_yaw(1.0, 0.0, 0.065, 0.0))["left"].astype(float)
     hits = cast_pinhole(tiny_scene, RigidTransform.from_xyz_yaw(1.0, 0.0, 0.065, 0.0) @ sunny.base_from_optical["left"],
                         sunny.rays)
@@ -291,7 +297,12 @@ def test_stereo_camera_infos_and_sun_shading(tiny_scene):
     north = rock & (hits["points"][..., 1] > 0.4)
     south = rock & (hits["points"][..., 1] < -0.4)
     assert image[north].mean() > image[south].mean() + 20
-    assert np.all(image[hits["ids"] < 0] == params.sky_level)  # the sky is flat
+    sky = image[hits["ids"] < 0]
+    assert sky.size and np.all(sky == sky[0])                       # the sky is flat
+    e = math.radians(40)
+    light = sunny.light
+    want = 255 * light.sky_brightness * (math.sin(e) * (1 + light.sky_share / (1 - light.sky_share)))
+    assert sky[0] == pytest.approx(want, abs=0.6)
 
 
 # -- the depth camera as a process -----------------------------------------------------------

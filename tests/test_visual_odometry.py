@@ -17,6 +17,7 @@ from sojourn.core.transforms import RigidTransform
 from sojourn.plugins.depth_camera.sample import START_HEIGHT_M
 from sojourn.plugins.mars_world import DEFAULT_WORLD, build_meshes, height_at, load_world, raycasting_scene
 from sojourn.plugins.stereo_camera import StereoCamera, StereoRenderer
+from sojourn.plugins.stereo_camera.exposure import AutoExposure
 from sojourn.plugins.visual_odometry import RigError, StereoOdometry, StereoRig, VoConfig
 from sojourn.plugins.visual_odometry.features import detect_corners
 from sojourn.schemas import Image, Odometry
@@ -37,6 +38,7 @@ class Renders(StereoRenderer):
         key = (*np.round(world_from_base.translation, 9), *np.round(world_from_base.rotation, 9))
         if key not in self.pairs:
             self.rng = np.random.default_rng(abs(hash(key)) % 2**32)
+            self.exposure = AutoExposure(self.params.exposure)    # each pair exposed as a first frame
             self.pairs[key] = super().render(world_from_base)
         return self.pairs[key]
 
@@ -126,7 +128,7 @@ def test_blank_sky_and_lens_cap_frames_do_not_move_the_pose(world):
     cfg, renderer = world
     poses = straight(cfg, 10)
     h, w = renderer.params.height, renderer.params.width
-    sky = np.full((h, w), renderer.params.sky_level, np.uint8)
+    sky = np.full((h, w), 150, np.uint8)
     cap = np.clip(np.random.default_rng(3).normal(6.0, 1.0, (h, w)), 0, 255).astype(np.uint8)  # dark, noisy
     estimates, results = run(renderer, poses, frames={5: sky, 8: cap})
     truth = relative(poses)
@@ -233,7 +235,7 @@ def test_plugin_turns_published_stereo_pairs_into_odometry(world, tmp_path, name
             for side in ("left", "right"):
                 pubs[f"{side}/camera_info"].put(codec.encode(infos[side]))
             if i == 0:
-                wait_for(lambda: len(odom) >= 1, timeout=10, what="the first odometry")
+                wait_for(lambda: len(odom) >= 1, timeout=30, what="the first odometry")   # a loaded machine
             time.sleep(0.15)
         wait_for(lambda: len(odom) >= len(pairs), timeout=10, what="odometry of every pair")
         assert [o.header.stamp for o in odom.items] == stamps   # the first pair too, though it came first

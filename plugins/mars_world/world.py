@@ -349,6 +349,35 @@ class Figure8(_Model):
 ClearArea = Annotated[Union[Circle, Box, Corridor, Figure8], Field(discriminator="shape")]
 
 
+class Light(_Model):
+    """Where the sun stands over the run, and how much of the light the dusty sky gives
+    (plugins/mars_world/sun.py). The defaults: Jezero crater at the equinox, 16:00 local solar
+    time, the sun 28° up in the west-south-west and sinking about 15° of hour angle per Mars hour."""
+
+    latitude_deg: float = Field(18.4, ge=-90, le=90, description="the site's latitude (Jezero crater 18.4° N)")
+    declination_deg: float = Field(0.0, ge=-25.19, le=25.19, description="the sun's declination: within "
+                                   "Mars's obliquity of ±25.19° over its year, 0 at the equinoxes")
+    local_time_h: float = Field(16.0, ge=0, lt=24, description="local solar time at the run's first frame, in "
+                                "Mars hours (24 to a sol of 88 775 s); the sun moves on with the sim time")
+    sky_share: float = Field(0.35, ge=0, lt=1, description="share of the light on flat ground that comes from "
+                             "the sky, not the sun's disc: on Mars the dust scatters a third to a half of it at "
+                             "the usual optical depths of 0.3–0.6, so shadows are dim, not black")
+    sky_brightness: float = Field(0.5, ge=0, description="the sky's radiance seen by a camera, as a share of "
+                                  "that of sunlit white ground")
+    fixed: bool = Field(False, description="hold the sun where it is at the first frame")
+
+
+class Surface(_Model):
+    """The ground's look for the cameras (no effect on its shape): patches of fine sand whose
+    texture is faint, among the rubbly, well-textured soil."""
+
+    sand_fraction: float = Field(0.25, ge=0, le=1, description="share of the ground under sand")
+    sand_cell_m: float = Field(6.0, gt=0, description="size of the sand patches' pattern, m")
+    sand_contrast: float = Field(0.15, ge=0, le=1, description="the texture's contrast on sand, as a share of "
+                                 "the soil's")
+    sand_albedo: float = Field(0.55, ge=0, le=1, description="the sand's mean albedo (the soil's is 0.5)")
+
+
 class WorldConfig(_Model):
     seed: int = Field(0, description="the same seed gives the same world")
     gravity: tuple[float, float, float] = Field((0.0, 0.0, -3.71), description="m/s², Mars")
@@ -358,6 +387,12 @@ class WorldConfig(_Model):
     clear: list[ClearArea] = Field(default_factory=lambda: [
         Circle(shape="circle", center=(0.0, 0.0), radius=2.0), Figure8(shape="figure8")],
         description="keep-out areas no rock may reach into: the start pose, the drive's track, open spaces")
+    light: Light = Field(default_factory=Light, description="the sun and the sky (cameras only)")
+    surface: Surface = Field(default_factory=Surface, description="the ground's look (cameras only)")
+
+    def geometry_json(self) -> str:
+        """The fields that shape the meshes and the physics, as JSON: the key of cached worlds."""
+        return self.model_dump_json(exclude={"light", "surface"})
 
 
 def load_world(path: str | Path) -> WorldConfig:

@@ -37,7 +37,7 @@ def cache_root() -> Path:
 
 
 def world_hash(cfg: WorldConfig) -> str:
-    return hashlib.sha256((CACHE_VERSION + cfg.model_dump_json()).encode()).hexdigest()[:16]
+    return hashlib.sha256((CACHE_VERSION + cfg.geometry_json()).encode()).hexdigest()[:16]
 
 
 def terrain_urdf(cfg: WorldConfig, root: Path | None = None) -> Path:

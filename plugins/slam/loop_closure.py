@@ -59,6 +59,11 @@ class LoopClosureConfig(Settings):
     min_agreeing: int = Field(2, ge=1, description="candidates that must agree on a real correction (1: no check)")
     pending_scans: int = Field(20, ge=1, description="a candidate waits this many added scans for confirmation")
     max_error: float = Field(5.0, gt=0, description="a closure still this many σ off after solving is removed")
+    extra_sigma_xy: float = Field(0.0, ge=0, description="added in quadrature to a closure's σ in x and y, m: "
+                                  "a 2D LiDAR among low rocks cuts them at other heights from another viewpoint, "
+                                  "so a closure can be off by more than its match's spread says; with a good "
+                                  "odometry under the SLAM this lets the odometry outweigh such closures")
+    extra_sigma_theta: float = Field(0.0, ge=0, description="… and in θ, rad")
     drift_per_m: float | None = Field(None, gt=0, description="the prior's drift, m per m driven: a closure "
                                       "whose correction moves the scan further than drift_floor + this × the "
                                       "distance driven since the submap's first scan is refused, as the "

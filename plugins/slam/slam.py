@@ -249,6 +249,7 @@ class Slam2D:
         hits = voxel_filter(self.nodes[node].scan.hits, c.scan.voxel_size)
         pose, cov = refine(submap.field(c.local.blur_sigma), hits, coarse, coarse, c.local)
         relative = between(submap.origin_local, pose)           # node in the submap's first node
+        cov = cov + np.diag([lc.extra_sigma_xy ** 2, lc.extra_sigma_xy ** 2, lc.extra_sigma_theta ** 2])
         return Candidate(submap.index, submap.origin_node, node, relative, _in_frame(cov, pose[2]), score,
                          correction(origin, here, relative))
 

@@ -2,12 +2,18 @@
 apart, rendered by ray casting into the Martian world.
 
 Each pixel's ray is cast into the world's meshes (the ones the simulator collides with, through
-``sojourn.plugins.depth_camera.cast_pinhole``); a hit's grey level is a world-fixed procedural
-albedo (a few octaves of value noise on the hit point's world coordinates, so features stay put
-on the ground and rocks and can be tracked from frame to frame and from one eye to the other)
-times Lambertian sun shading with the hit triangle's normal, plus an ambient term; what no ray
-hits is a flat sky level. The images are undistorted pinhole (the thesis ignores the T265's
-fisheye distortion too), with a narrower default field of view than its 163°.
+``sojourn.plugins.depth_camera.cast_pinhole``). What the pixel receives is the hit's albedo — a
+world-fixed procedural texture (a few octaves of value noise on the hit point's world
+coordinates, so features stay put on the ground and rocks and can be tracked from frame to frame
+and from one eye to the other), faint on the world's patches of sand — times the light there: the
+sun's (Lambertian, with the hit triangle's normal), unless a rock or the rover itself stands
+between the point and the sun (a shadow ray per pixel), and the dusty sky's (isotropic, as much
+as the point's normal sees of the sky). The sun moves over the run (the world's ``light``,
+``mars_world/sun.py``); what no ray hits is the sky. The sensor then does what a camera's does:
+auto-exposure (the pair shares one gain, steered towards a target mean grey a little each
+frame), shot noise from a full well of electrons, read noise, clipping at 255, and mono8
+quantisation (``exposure.py``). The images are undistorted pinhole (the thesis ignores the
+T265's fisheye distortion too), with a narrower default field of view than its 163°.
 
 Frames (static, REP-105): ``base_link`` → ``stereo_camera_link`` (x forward, z up, centred
 between the eyes, pitched down by ``tilt_deg``) → ``stereo_left_link`` / ``stereo_right_link``
@@ -18,6 +24,7 @@ between the eyes, pitched down by ``tilt_deg``) → ``stereo_left_link`` / ``ste
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from numba import njit
@@ -28,8 +35,10 @@ from sojourn.core.transforms import RigidTransform
 from sojourn.plugins.depth_camera import (
     OPTICAL_FROM_LINK, camera_info, cast_pinhole, intrinsics, mount_transform, pixel_rays,
 )
-from sojourn.plugins.mars_world import DEFAULT_WORLD
+from sojourn.plugins.mars_world import DEFAULT_WORLD, sun
 from sojourn.plugins.mars_world.sensor import RayCastSensor, SensorFrames
+from sojourn.plugins.mars_world.world import Light, Surface, WorldConfig, load_world
+from sojourn.plugins.stereo_camera.exposure import AutoExposure, Exposure
 from sojourn.schemas import CameraInfo, Header, Image
 
 #: Value-noise octaves of the albedo: (cell size in m, weight). From rock-sized blotches down to
@@ -108,52 +117,139 @@ def albedo(points: np.ndarray, seed: int = 0, octaves=OCTAVES) -> np.ndarray:
     return np.clip(0.5 + 2.2 * (v - 0.5), 0.0, 1.0) * 0.6 + 0.2
 
 
+@lru_cache(maxsize=8)
+def _sand_threshold(cell: float, seed: int, fraction: float) -> float:
+    """The level of the sand pattern's value noise above which ``fraction`` of the ground lies (value
+    noise is not uniform: it crowds round 0.5), from a fixed sample of the plane."""
+    pts = np.random.default_rng(12345).uniform(-2000 * cell, 2000 * cell, (200_000, 3))
+    pts[:, 2] = 0.0
+    return float(np.quantile(value_noise(pts, cell, seed), 1.0 - fraction))
+
+
+def sand_cover(points: np.ndarray, surface: Surface, seed: int = 0) -> np.ndarray:
+    """How much of each ground point (N×3, world) is under sand, 0–1 (soft-edged patches)."""
+    if surface.sand_fraction <= 0:
+        return np.zeros(len(points), dtype=np.float32)
+    flat = np.ascontiguousarray(points, dtype=np.float64).copy()
+    flat[:, 2] = 0.0                        # patches on the plane: the same sand up a bump
+    v = value_noise(flat, surface.sand_cell_m, seed + 1000)
+    t = _sand_threshold(surface.sand_cell_m, seed + 1000, surface.sand_fraction)
+    return np.clip((v - t) / 0.04 + 0.5, 0.0, 1.0) if surface.sand_fraction < 1 else np.ones_like(v)
+
+
+def ground_albedo(points: np.ndarray, surface: Surface, seed: int = 0) -> np.ndarray:
+    """The soil's albedo (``albedo``), faint and a little brighter where sand lies."""
+    a = albedo(points, seed)
+    m = sand_cover(points, surface, seed)
+    return a + m * (surface.sand_albedo + (a - 0.5) * surface.sand_contrast - a)
+
+
 def sun_direction(azimuth_deg: float, elevation_deg: float) -> np.ndarray:
-    """Unit vector towards the sun in the world (ENU: azimuth from x = east, anticlockwise)."""
-    az, el = math.radians(azimuth_deg), math.radians(elevation_deg)
-    return np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+    """Unit vector towards the sun in the world (x east, y north, z up; azimuth from north towards east)."""
+    return sun.direction(elevation_deg, azimuth_deg)
 
 
-def shade(hits: dict[str, np.ndarray], sun: np.ndarray, seed: int = 0, ambient: float = 0.3,
-          sky: float = 0.55) -> np.ndarray:
-    """Brightness in [0, 1] (H×W) of a ``cast_pinhole`` result: albedo × (ambient + (1 − ambient)
-    × max(0, n · sun)) where a ray hits, ``sky`` where none does."""
+def _rover_shadow(origins: np.ndarray, towards_sun: np.ndarray, world_from_base: RigidTransform,
+                  box: tuple[tuple[float, float, float], tuple[float, float, float]]) -> np.ndarray:
+    """Whether each ray from ``origins`` towards the sun passes through the rover's box (base_link)."""
+    inv = world_from_base.inverse()
+    o = inv.apply(origins)
+    d = inv.as_matrix()[:3, :3] @ towards_sun
+    lo, hi = np.array(box[0]), np.array(box[1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1, t2 = (lo - o) / d, (hi - o) / d
+    near = np.nanmax(np.minimum(t1, t2), axis=1)
+    far = np.nanmin(np.maximum(t1, t2), axis=1)
+    return (far >= np.maximum(near, 0.0))
+
+
+def radiance(hits: dict[str, np.ndarray], towards_sun: np.ndarray, light: Light, surface: Surface,
+             lit: np.ndarray | None = None, seed: int = 0) -> np.ndarray:
+    """What each pixel of a ``cast_pinhole`` result receives (H×W), in units of sunlit white flat
+    ground's with the sun overhead: albedo × (sun · max(0, n · s) where lit + the sky's share ×
+    (1 + n_z) / 2); the sky where no ray hits. ``lit`` (over the hits): not in a shadow."""
     hit = hits["ids"] >= 0
-    out = np.full(hit.shape, sky)
-    pts, normals = hits["points"][hit], hits["normals"][hit]
-    lambert = np.clip(normals @ sun, 0.0, None)
-    out[hit] = albedo(pts, seed) * (ambient + (1.0 - ambient) * lambert)
+    sin_e = max(float(towards_sun[2]), 0.0)
+    direct_scale = 1.0 if sin_e > 0 else 0.0
+    diffuse_flat = sin_e * light.sky_share / (1.0 - light.sky_share)   # the sky's light on flat ground
+    out = np.full(hit.shape, light.sky_brightness * (sin_e + diffuse_flat), dtype=np.float32)
+    pts, normals, ids = hits["points"][hit], hits["normals"][hit], hits["ids"][hit]
+    direct = direct_scale * np.clip(normals @ towards_sun, 0.0, None)
+    if lit is not None:
+        direct = direct * lit
+    a = albedo(pts, seed)
+    ground = ids == 0
+    if ground.any():
+        a[ground] = ground_albedo(pts[ground], surface, seed)
+    out[hit] = a * (direct + diffuse_flat * (1.0 + normals[:, 2]) / 2.0)
     return out
 
 
 class StereoRenderer:
-    """The stereo pair without the process: a scene and ``StereoCamera.Params``; ``render`` gives
-    the left and right mono8 images from a base_link pose in the world."""
+    """The stereo pair without the process: a scene, ``StereoCamera.Params`` and the world (its
+    light and surface; by default the one ``params.world`` names); ``render`` gives the left and
+    right mono8 images from a base_link pose in the world at a stamp."""
 
-    def __init__(self, scene, params: "StereoCamera.Params"):
+    def __init__(self, scene, params: "StereoCamera.Params", world: WorldConfig | None = None):
         p = self.params = params
         self.scene = scene
+        world = world or load_world(p.world)
+        self.light, self.surface = world.light, world.surface
         self.rng = np.random.default_rng(p.seed)
         self.k = intrinsics(p.width, p.height, p.hfov_deg)
         self.rays = pixel_rays(self.k, p.width, p.height)
-        self.sun = sun_direction(p.sun_azimuth_deg, p.sun_elevation_deg)
         self.mount = mount_transform(p.mount_xyz, p.tilt_deg)
         half = p.baseline_m / 2
         self.eyes = {"left": RigidTransform(np.array([0.0, half, 0.0])),
                      "right": RigidTransform(np.array([0.0, -half, 0.0]))}
         self.base_from_optical = {side: self.mount @ eye @ OPTICAL_FROM_LINK for side, eye in self.eyes.items()}
+        self.exposure = AutoExposure(p.exposure)
+        self.first_stamp: int | None = None
 
-    def render_eye(self, world_from_optical: RigidTransform) -> np.ndarray:
-        """The mono8 image (H×W uint8) of one camera at an optical-frame pose in the world."""
+    def sun_at(self, stamp: int) -> np.ndarray:
+        """Unit vector towards the sun at ``stamp`` (ns): the camera's fixed sun if its params pin
+        one, else the world's, moving on from the first frame rendered."""
+        p = self.params
+        if self.first_stamp is None:
+            self.first_stamp = stamp
+        elevation, azimuth = sun.horizon(self.light, (stamp - self.first_stamp) * 1e-9)
+        return sun_direction(azimuth if p.sun_azimuth_deg is None else p.sun_azimuth_deg,
+                             elevation if p.sun_elevation_deg is None else p.sun_elevation_deg)
+
+    def light_eye(self, world_from_optical: RigidTransform, world_from_base: RigidTransform,
+                  towards_sun: np.ndarray) -> np.ndarray:
+        """What each pixel of one camera receives (H×W radiance, ``radiance``'s units)."""
         p = self.params
         hits = cast_pinhole(self.scene, world_from_optical, self.rays)
-        grey = shade(hits, self.sun, p.texture_seed, p.ambient, p.sky_level / 255.0) * 255.0
-        if p.noise_sigma:
-            grey += self.rng.normal(0.0, p.noise_sigma, grey.shape)
-        return np.clip(np.rint(grey), 0, 255).astype(np.uint8)
+        lit = None
+        if p.shadows and towards_sun[2] > 0:
+            import open3d as o3d
+            hit = hits["ids"] >= 0
+            pts = hits["points"][hit] + hits["normals"][hit] * np.float32(0.01)   # off the surface
+            rays = np.empty((len(pts), 6), dtype=np.float32)
+            rays[:, :3], rays[:, 3:] = pts, towards_sun.astype(np.float32)
+            shadowed = self.scene.test_occlusions(o3d.core.Tensor.from_numpy(rays),
+                                                  tfar=p.shadow_reach_m).numpy().astype(bool)
+            if p.rover_shadow_box is not None:
+                shadowed |= _rover_shadow(pts.astype(np.float64), towards_sun, world_from_base, p.rover_shadow_box)
+            lit = (~shadowed).astype(np.float32)
+        return radiance(hits, towards_sun, self.light, self.surface, lit, p.texture_seed)
 
-    def render(self, world_from_base: RigidTransform) -> dict[str, np.ndarray]:
-        return {side: self.render_eye(world_from_base @ t) for side, t in self.base_from_optical.items()}
+    def render_eye(self, world_from_optical: RigidTransform, stamp: int = 0,
+                   world_from_base: RigidTransform | None = None) -> np.ndarray:
+        """The mono8 image (H×W uint8) of one camera at an optical-frame pose in the world, exposed
+        alone (its own auto-exposure step)."""
+        base = world_from_base or world_from_optical
+        light = self.light_eye(world_from_optical, base, self.sun_at(stamp))
+        return self.exposure.image(light, self.exposure.meter(light), self.rng)
+
+    def render(self, world_from_base: RigidTransform, stamp: int = 0) -> dict[str, np.ndarray]:
+        """Both images at ``stamp`` (ns); one exposure for the pair, metered on the left eye."""
+        towards_sun = self.sun_at(stamp)
+        light = {side: self.light_eye(world_from_base @ t, world_from_base, towards_sun)
+                 for side, t in self.base_from_optical.items()}
+        gain = self.exposure.meter(light["left"])
+        return {side: self.exposure.image(v, gain, self.rng) for side, v in light.items()}
 
     def camera_infos(self, stamp: int) -> dict[str, CameraInfo]:
         p = self.params
@@ -174,12 +270,19 @@ class StereoCamera(RayCastSensor):
         hfov_deg: float = Field(100.0, gt=0, le=150, description="horizontal field of view of the (undistorted "
                                 "pinhole) images; the T265's fisheye sees 163°")
         baseline_m: float = Field(0.064, gt=0, description="distance between the eyes (T265: 64 mm)")
-        sun_azimuth_deg: float = Field(135.0, description="towards the sun, from east (world x) anticlockwise")
-        sun_elevation_deg: float = Field(40.0, ge=-90, le=90, description="sun above the horizon")
-        ambient: float = Field(0.3, ge=0, le=1, description="share of the light that is not direct sun")
-        sky_level: int = Field(150, ge=0, le=255, description="grey level of the sky")
+        sun_azimuth_deg: float | None = Field(None, description="pin the sun's azimuth (from north towards "
+                                              "east, degrees); None: the world's sun, moving over the run")
+        sun_elevation_deg: float | None = Field(None, ge=-90, le=90, description="pin the sun's elevation; None: "
+                                                "the world's")
+        shadows: bool = Field(True, description="cast shadows: a ray from each seen point towards the sun")
+        shadow_reach_m: float = Field(15.0, gt=0, description="a shadow ray looks this far for what blocks the "
+                                      "sun (a 5 m boulder's shadow is 9 m long with the sun 28° up); shorter "
+                                      "is cheaper")
+        rover_shadow_box: tuple[tuple[float, float, float], tuple[float, float, float]] | None = Field(
+            ((-0.33, -0.25, -0.065), (0.33, 0.25, 0.2)), description="the rover's envelope in base_link "
+            "(min corner, max corner, m) that shades the ground; None: the rover casts no shadow")
+        exposure: Exposure = Field(default_factory=Exposure)
         texture_seed: int = Field(0, description="seed of the world-fixed texture")
-        noise_sigma: float = Field(1.0, ge=0, description="Gaussian pixel noise, grey levels")
         seed: int = Field(0, description="pixel noise seed")
         mount_xyz: tuple[float, float, float] = Field((0.28, 0.0, 0.14),
                                                       description="stereo_camera_link in base_link, m")
@@ -206,7 +309,7 @@ class StereoCamera(RayCastSensor):
                 (p.right_link, p.right_frame, OPTICAL_FROM_LINK)]
 
     def sample_at(self, stamp: int, base: RigidTransform) -> None:
-        images, infos = self.renderer.render(base), self.renderer.camera_infos(stamp)
+        images, infos = self.renderer.render(base, stamp), self.renderer.camera_infos(stamp)
         for side in ("left", "right"):
             self.publish(f"{side}_image", Image.from_array(images[side], "mono8", infos[side].header))
             self.publish(f"{side}_info", infos[side])
