@@ -151,16 +151,28 @@ def sun_direction(azimuth_deg: float, elevation_deg: float) -> np.ndarray:
 
 def _rover_shadow(origins: np.ndarray, towards_sun: np.ndarray, world_from_base: RigidTransform,
                   box: tuple[tuple[float, float, float], tuple[float, float, float]]) -> np.ndarray:
-    """Whether each ray from ``origins`` towards the sun passes through the rover's box (base_link)."""
-    inv = world_from_base.inverse()
-    o = inv.apply(origins)
-    d = inv.as_matrix()[:3, :3] @ towards_sun
+    """Whether each ray from ``origins`` (N×3, world) towards the sun passes through the rover's
+    box (base_link): a slab test, on the points near enough to be in its shadow at all."""
     lo, hi = np.array(box[0]), np.array(box[1])
+    m = world_from_base.as_matrix()
+    rot, t = m[:3, :3], m[:3, 3]
+    out = np.zeros(len(origins), dtype=bool)
+    # A shadow reaches no further than the box's top over the ground along the sun's slope.
+    rise = max(float(towards_sun[2]), 1e-3) / max(math.hypot(towards_sun[0], towards_sun[1]), 1e-9)
+    reach = float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))[:2])) + (hi[2] - lo[2] + 0.5) / rise
+    d2 = (origins[:, 0] - t[0]) ** 2 + (origins[:, 1] - t[1]) ** 2
+    near = np.flatnonzero(d2 < reach * reach)
+    if len(near) == 0:
+        return out
+    o = (origins[near] - t) @ rot                 # into base_link
+    d = rot.T @ towards_sun
     with np.errstate(divide="ignore", invalid="ignore"):
-        t1, t2 = (lo - o) / d, (hi - o) / d
-    near = np.nanmax(np.minimum(t1, t2), axis=1)
-    far = np.nanmin(np.maximum(t1, t2), axis=1)
-    return (far >= np.maximum(near, 0.0))
+        inv = 1.0 / d
+        t1, t2 = (lo - o) * inv, (hi - o) * inv
+    enter = np.fmax.reduce(np.fmin(t1, t2), axis=1)
+    leave = np.fmin.reduce(np.fmax(t1, t2), axis=1)
+    out[near] = leave >= np.maximum(enter, 0.0)
+    return out
 
 
 def radiance(hits: dict[str, np.ndarray], towards_sun: np.ndarray, light: Light, surface: Surface,
