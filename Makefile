@@ -52,8 +52,9 @@ demo: $(STAMP)
 		--estimate rover/odom --anchor estimate --map runs/demo/slam/map.yaml -o runs/demo/report
 	$(BIN)/sojourn experiment table runs/demo/mission.mcap -o runs/demo/experiments
 	@echo "demo: autonomous navigation on nav_moderate (k = 0.10): three goals, each where the straight line runs"
-	@echo "demo: into rocks, driven on the SLAM's pose (LiDAR + wheel odometry) at 0.25 m/s, in lockstep"
-	$(BIN)/sojourn launch launch/navigate_lidar.yaml --for 900 --arg world=$(NAV_WORLD) --arg '$(NAV_GOALS)' --arg speed=0.25 \
+	@echo "demo: into rocks, driven on the SLAM's pose (LiDAR on the gyro's heading and the visual odometry's distance)"
+	@echo "demo: at 0.25 m/s, in lockstep"
+	$(BIN)/sojourn launch launch/navigate.yaml --for 900 --arg world=$(NAV_WORLD) --arg '$(NAV_GOALS)' --arg speed=0.25 \
 		--arg exit_after_waypoints=true --arg out=runs/demo/nav/navigate.mcap --arg maps=runs/demo/nav/slam
 	$(BIN)/sojourn nav report runs/demo/nav/navigate.mcap -o runs/demo/nav --world $(NAV_WORLD)
 	@echo "to watch a run live: .venv/bin/sojourn foxglove -n rover --urdf plugins/sim/rover.urdf in a second terminal,"

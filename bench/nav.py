@@ -1,5 +1,5 @@
 """Autonomous navigation benchmark: start–goal pairs over the three seeded navigation worlds of rising
-rock density, driven headless in lockstep by launch/navigate_lidar.yaml (or --launch), scored on the
+rock density, driven headless in lockstep by launch/navigate.yaml (or --launch), scored on the
 ground truth afterwards.
 
     .venv/bin/python bench/nav.py                    # 3 worlds × 10 legs, goals 15–30 m apart (~1.5 h here)
@@ -103,11 +103,11 @@ class TrueWorld:
         return out
 
 
-def drive(launch: Path, world: Path, legs: list[tuple], out: Path, speed: float) -> tuple[float, str]:
+def drive(launch: Path, world: Path, legs: list[tuple], out: Path, speed: float, port: int = 7447) -> tuple[float, str]:
     waypoints = "[" + ", ".join(f"{{x: {x}, y: {y}, yaw: {yaw}}}" for x, y, yaw in legs) + "]"
     cmd = [sys.executable, "-m", "sojourn.core.cli", "launch", str(launch), "--for", "7200",
            "--arg", f"world={world}", "--arg", f"out={out}", "--arg", f"maps={out.parent / (out.stem + '_slam')}",
-           "--arg", f"waypoints={waypoints}", "--arg", "exit_after_waypoints=true", "--arg", f"speed={speed}"]
+           "--arg", f"waypoints={waypoints}", "--arg", "exit_after_waypoints=true", "--arg", f"speed={speed}", "--arg", f"port={port}"]
     t = time.monotonic()
     proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     (out.parent / (out.stem + ".log")).write_text(proc.stdout)
@@ -184,8 +184,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="2 legs per world")
     ap.add_argument("--seed", type=int, default=1, help="seed of the goals")
     ap.add_argument("--speed", type=float, default=0.2, help="commanded cruise speed, m/s")
-    ap.add_argument("--launch", default=str(ROOT / "launch" / "navigate_lidar.yaml"))
+    ap.add_argument("--launch", default=str(ROOT / "launch" / "navigate.yaml"))
     ap.add_argument("--out", default=str(ROOT / "runs" / "bench_nav"))
+    ap.add_argument("--port", type=int, default=7447, help="the bus's port (another lets it run beside a run on 7447)")
     ap.add_argument("--pictures", default="", help="folder for a picture per world (e.g. docs/images/navigation)")
     ap.add_argument("--score-only", action="store_true", help="score the recordings already in --out, drive nothing")
     a = ap.parse_args()
@@ -200,7 +201,7 @@ def main() -> None:
         legs = world.legs(legs_n, np.random.default_rng([a.seed, goal_stream(name)]), a.lo, a.hi)
         print(f"{name}: k = {densities[name]:.2f}, legs {legs}", flush=True)
         rec = out / f"{name}.mcap"
-        wall = math.nan if a.score_only else drive(Path(a.launch), world_path(name), legs, rec, a.speed)[0]
+        wall = math.nan if a.score_only else drive(Path(a.launch), world_path(name), legs, rec, a.speed, a.port)[0]
         picture = Path(a.pictures) / f"bench_{name}.png" if a.pictures else None
         got = score(name, world, rec, a.speed, picture)
         sim_s = sum(r["time_s"] for r in got)

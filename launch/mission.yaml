@@ -9,7 +9,9 @@
 name: mission
 namespace: rover
 clock: sim
+bus: {listen: ["tcp/127.0.0.1:${port}"]}   # --arg port=7450: beside another run
 args:
+  port: 7447
   out: runs/mission/mission.mcap
   maps: runs/mission/slam
   speed: 0.05

@@ -13,6 +13,7 @@
 name: navigate
 namespace: rover
 clock: sim
+bus: {listen: ["tcp/127.0.0.1:${port}"]}   # --arg port=7450: beside another run
 sigint_timeout_s: 15              # the SLAM saves its map and the recorder closes its file on stop
 include:
   - file: nav_sim.yaml
@@ -21,6 +22,7 @@ include:
            timeout_s: "${timeout_s}", start_x: "${start_x}", start_y: "${start_y}", start_yaw: "${start_yaw}",
            wait_for: [lidar, depth_camera, stereo_camera, navigator]}
 args:
+  port: 7447
   world: plugins/mars_world/worlds/nav_moderate.yaml
   out: runs/navigate/navigate.mcap
   maps: runs/navigate/slam

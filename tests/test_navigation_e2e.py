@@ -35,13 +35,12 @@ clear: []
 
 def test_a_goal_behind_a_rock_is_reached_without_a_collision_on_the_slams_pose(tmp_path, port):
     world = _world(tmp_path)
-    launch = (ROOT / "launch" / "navigate_lidar.yaml").read_text().replace(
-        "namespace: rover", "namespace: rover\nbus: {listen: [tcp/127.0.0.1:%d]}" % port)
+    launch = (ROOT / "launch" / "navigate_lidar.yaml").read_text()
     launch = launch.replace("file: nav_sim.yaml", f"file: {ROOT / 'launch' / 'nav_sim.yaml'}")
     path = tmp_path / "navigate.yaml"
     path.write_text(launch)
     out = tmp_path / "nav.mcap"
-    run = sojourn("launch", str(path), "--for", "240", "--arg", f"world={world}", "--arg", f"out={out}",
+    run = sojourn("launch", str(path), "--for", "240", "--arg", f"port={port}", "--arg", f"world={world}", "--arg", f"out={out}",
                   "--arg", f"maps={tmp_path / 'slam'}", "--arg", "waypoints=[{x: 6.0, y: 0.0}]",
                   "--arg", "exit_after_waypoints=true", timeout=300)
     assert "plugin 'navigator' exit 0" in run.stdout, run.stdout[-4000:]

@@ -75,6 +75,35 @@ def test_a_silent_translation_is_bridged_by_the_heading_odometry():
     assert math.hypot(fused[-1, 1] - end[1], fused[-1, 2] - end[2]) < 0.01
 
 
+def test_a_coasting_translation_is_not_taken_for_motion():
+    # 5 m east at 0.25 m/s, a quarter turn on the spot from 20 to 25 s, then north. The visual
+    # odometry has lost its track through the turn and coasts on east at the last velocity, its
+    # covariance growing each pair, then tracks again from where it coasted to.
+    t = np.arange(0, 40, 1 / 50)
+    yaw = np.clip((t - 20) / 5, 0, 1) * math.pi / 2
+    x = 0.25 * np.minimum(t, 20)
+    y = 0.25 * np.clip(t - 25, 0, None)
+    gt = np.stack([(t * S).round(), x, y, yaw], axis=1)
+    vo = gt[::25].copy()
+    coasting = (vo[:, 0] > 20 * S) & (vo[:, 0] <= 25 * S)
+    drift = 0.125 * np.cumsum(coasting)                 # 0.125 m a pair, east
+    vo[:, 1] += drift
+    measured = ~coasting
+    history = HeadingHistory(int(60 * S))
+    fusion = HeadingDistanceFusion(history, int(2 * S))
+    out, j = [], 0
+    for row, m in zip(vo, measured):
+        while j < len(gt) and gt[j, 0] <= row[0]:
+            history.add((int(gt[j, 0]), *gt[j, 1:]))
+            j += 1
+        out.append(fusion.step((int(row[0]), *row[1:]), bool(m)))
+    end = gt[::25][-1]
+    assert fusion.coasted == coasting.sum() == 10 and fusion.gaps == 0
+    assert math.hypot(out[-1][1] - end[1], out[-1][2] - end[2]) < 0.01
+    phantom, _ = fuse(gt, vo)                            # the same samples, all taken as measured
+    assert math.hypot(phantom[-1, 1] - end[1], phantom[-1, 2] - end[2]) > 1.0
+
+
 def test_the_history_interpolates_the_heading_across_the_wrap():
     h = HeadingHistory(10 * S)
     h.add((0, 0.0, 0.0, math.pi - 0.1))

@@ -9,7 +9,10 @@ robot_localization is told which state variables to take from which sensor: at e
 body frame, is turned by ``heading``'s yaw (the gyro odometry) at that previous sample and added;
 the heading is ``heading``'s. Where ``translation`` goes silent for longer than ``max_gap_s``
 (the camera stopped, a pair failed), ``heading``'s own displacement over the gap is used instead,
-and that is said.
+and that is said. So is it for a sample whose position variance (x + y) grew by more than
+``coasting_variance_m2`` since the one before: a visual odometry that rejected the pair carries
+its pose on at the last good velocity and says so by its covariance, and that is no measurement —
+had the rover just stopped or begun to turn on the spot, the coasting would be phantom distance.
 
 The output (``odom``, frame ``odom_frame``, default ``fused_odom``) is published at the
 translation's stamps, once ``heading`` covers them: the SLAM's prior (``odometry: topic``).
@@ -79,17 +82,24 @@ class HeadingDistanceFusion:
         self.last: Planar | None = None       # the previous translation sample
         self.pose: Planar | None = None       # the fused pose at it
         self.gaps = 0
+        self.coasted = 0      # samples whose motion was not measured
 
-    def step(self, sample: Planar) -> Planar:
+    def step(self, sample: Planar, measured: bool = True) -> Planar:
+        """The fused pose at ``sample``; ``measured=False``: the sample's motion is no measurement
+        (the translation source coasting), the heading source's displacement stands in."""
         t = sample[0]
         heading = self.history.at(t)
         if self.pose is None:   # starts where the heading source is, so both frames agree at first
             self.pose = heading
         else:
             t0, x0, y0, _ = self.pose
-            if t - self.last[0] > self.max_gap_ns:
+            if t - self.last[0] > self.max_gap_ns or not measured:
                 a = self.history.at(self.last[0]) if self.history.covers(self.last[0]) else self.history.poses[0]
-                source, self.gaps = (a, heading), self.gaps + 1
+                source = (a, heading)
+                if measured:
+                    self.gaps += 1
+                else:
+                    self.coasted += 1
             else:
                 source = (self.last, sample)
             (_, ax, ay, ayaw), (_, bx, by, _) = source
@@ -113,6 +123,10 @@ class OdometryFusion(Plugin):
         max_gap_s: float = Field(2.0, gt=0, description="a longer silence of `translation` is bridged by "
                                                         "`heading`'s own displacement (four visual-odometry "
                                                         "pairs at 2 Hz)")
+        coasting_variance_m2: float = Field(0.0025, gt=0, description="a translation sample whose x + y "
+                                            "position variance grew by more than this since the previous one is "
+                                            "coasting, not measured (the visual odometry adds 2 × 0.05² m² per "
+                                            "rejected pair, an accepted one ~1e-4): bridged like a gap")
         keep_s: float = Field(30.0, gt=0, description="heading history kept, s: how far behind `translation` may lag")
         max_pending: int = Field(50, ge=1, description="translation samples held for the heading at most")
 
@@ -123,8 +137,9 @@ class OdometryFusion(Plugin):
         p = self.params
         self.history = HeadingHistory(int(p.keep_s * 1e9))
         self.fusion = HeadingDistanceFusion(self.history, int(p.max_gap_s * 1e9))
-        self.pending: deque[Planar] = deque()
+        self.pending: deque[tuple[Planar, bool]] = deque()
         self.gaps_said = 0
+        self.last_variance: float | None = None
 
     def on_heading(self, msg: Odometry) -> None:
         if self.history.add(planar(msg)):
@@ -132,24 +147,32 @@ class OdometryFusion(Plugin):
 
     def on_translation(self, msg: Odometry) -> None:
         sample = planar(msg)
-        latest = self.pending[-1] if self.pending else self.fusion.last
+        latest = self.pending[-1][0] if self.pending else self.fusion.last
         if latest is not None and sample[0] <= latest[0]:
             self.say("stale", "dropping a translation sample stamped %d, not after the last (%d)", sample[0], latest[0])
             return
-        self.pending.append(sample)
+        cov = msg.pose.covariance
+        variance = float(cov[0, 0] + cov[1, 1])
+        measured = self.last_variance is None or variance - self.last_variance <= self.params.coasting_variance_m2
+        self.last_variance = variance
+        self.pending.append((sample, measured))
         if len(self.pending) > self.params.max_pending:
             dropped = self.pending.popleft()
             self.say("no_heading", "no heading covers the translation's stamps (the oldest held, %d, dropped): "
-                     "is the heading odometry running?", dropped[0])
+                     "is the heading odometry running?", dropped[0][0])
         self.flush()
 
     def flush(self) -> None:
-        while self.pending and self.history.stamps and self.pending[0][0] <= self.history.stamps[-1]:
-            sample = self.pending.popleft()
+        while self.pending and self.history.stamps and self.pending[0][0][0] <= self.history.stamps[-1]:
+            sample, measured = self.pending.popleft()
             if not self.history.covers(sample[0]):
                 self.say("old", "dropping a translation sample older than the heading history (%d)", sample[0])
                 continue
-            t, x, y, yaw = self.fusion.step(sample)
+            t, x, y, yaw = self.fusion.step(sample, measured)
+            if not measured:
+                self.say("coasting", "the translation source is coasting (its covariance grew by more than %.4f m²): "
+                         "the heading odometry's displacement stands in (%d samples so far)",
+                         self.params.coasting_variance_m2, self.fusion.coasted)
             if self.fusion.gaps > self.gaps_said:
                 self.gaps_said = self.fusion.gaps
                 self.log.warning("translation silent for more than %.1f s before %.3f s: bridged by the heading "

@@ -228,9 +228,10 @@ class StereoRenderer:
         return sun_direction(azimuth if p.sun_azimuth_deg is None else p.sun_azimuth_deg,
                              elevation if p.sun_elevation_deg is None else p.sun_elevation_deg)
 
-    def light_eye(self, world_from_optical: RigidTransform, world_from_base: RigidTransform,
+    def light_eye(self, world_from_optical: RigidTransform, world_from_base: RigidTransform | None,
                   towards_sun: np.ndarray) -> np.ndarray:
-        """What each pixel of one camera receives (H×W radiance, ``radiance``'s units)."""
+        """What each pixel of one camera receives (H×W radiance, ``radiance``'s units); the rover
+        shades the ground only where its pose (``world_from_base``) is given."""
         p = self.params
         hits = cast_pinhole(self.scene, world_from_optical, self.rays)
         lit = None
@@ -242,7 +243,7 @@ class StereoRenderer:
             rays[:, :3], rays[:, 3:] = pts, towards_sun.astype(np.float32)
             shadowed = self.scene.test_occlusions(o3d.core.Tensor.from_numpy(rays),
                                                   tfar=p.shadow_reach_m).numpy().astype(bool)
-            if p.rover_shadow_box is not None:
+            if p.rover_shadow_box is not None and world_from_base is not None:
                 shadowed |= _rover_shadow(pts.astype(np.float64), towards_sun, world_from_base, p.rover_shadow_box)
             lit = (~shadowed).astype(np.float32)
         return radiance(hits, towards_sun, self.light, self.surface, lit, p.texture_seed)
@@ -250,9 +251,8 @@ class StereoRenderer:
     def render_eye(self, world_from_optical: RigidTransform, stamp: int = 0,
                    world_from_base: RigidTransform | None = None) -> np.ndarray:
         """The mono8 image (H×W uint8) of one camera at an optical-frame pose in the world, exposed
-        alone (its own auto-exposure step)."""
-        base = world_from_base or world_from_optical
-        light = self.light_eye(world_from_optical, base, self.sun_at(stamp))
+        alone (its own auto-exposure step); without ``world_from_base``, no shadow of the rover."""
+        light = self.light_eye(world_from_optical, world_from_base, self.sun_at(stamp))
         return self.exposure.image(light, self.exposure.meter(light), self.rng)
 
     def render(self, world_from_base: RigidTransform, stamp: int = 0) -> dict[str, np.ndarray]:
