@@ -373,8 +373,9 @@ class Surface(_Model):
 
     sand_fraction: float = Field(0.25, ge=0, le=1, description="share of the ground under sand")
     sand_cell_m: float = Field(6.0, gt=0, description="size of the sand patches' pattern, m")
-    sand_contrast: float = Field(0.15, ge=0, le=1, description="the texture's contrast on sand, as a share of "
-                                 "the soil's")
+    sand_contrast: float = Field(0.5, ge=0, le=1, description="the texture's contrast on sand, as a share of "
+                                 "the soil's (the stereo visual odometry holds at 0.5, loses its way in "
+                                 "places at 0.3 and often at 0.15: docs/results.md)")
     sand_albedo: float = Field(0.55, ge=0, le=1, description="the sand's mean albedo (the soil's is 0.5)")
 
 
