@@ -94,7 +94,8 @@ def test_sand_covers_its_share_of_the_ground_with_faint_texture():
     a = ground_albedo(pts, surface)
     soil = albedo(pts)
     sand, bare = cover == 1.0, cover == 0.0
-    assert a[sand].std() == pytest.approx(surface.sand_contrast * soil[sand].std(), rel=1e-3) < soil[sand].std()
+    assert a[sand].std() == pytest.approx(surface.sand_contrast * soil[sand].std(), rel=1e-3)
+    assert surface.sand_contrast < 1
     assert a[sand].mean() == pytest.approx(surface.sand_albedo, abs=0.02)
     assert np.array_equal(a[bare], soil[bare])
     # Patches, not salt: neighbours 5 cm apart are almost always alike.
