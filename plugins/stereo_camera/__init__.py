@@ -288,7 +288,7 @@ class StereoCamera(RayCastSensor):
                                                 "the world's")
         shadows: bool = Field(True, description="cast shadows: a ray from each seen point towards the sun")
         shadow_reach_m: float = Field(15.0, gt=0, description="a shadow ray looks this far for what blocks the "
-                                      "sun (a 5 m boulder's shadow is 9 m long with the sun 28° up); shorter "
+                                      "sun (a 3 m-tall boulder's shadow is 5.6 m long with the sun 28° up); shorter "
                                       "is cheaper")
         rover_shadow_box: tuple[tuple[float, float, float], tuple[float, float, float]] | None = Field(
             ((-0.33, -0.25, -0.065), (0.33, 0.25, 0.2)), description="the rover's envelope in base_link "
