@@ -100,14 +100,18 @@ def main() -> None:
     ap.add_argument("--only", nargs="+", help="settings whose name starts with one of these")
     a = ap.parse_args()
     names = [n for n in SETTINGS if not a.only or any(n.startswith(o) for o in a.only)]
+    line = lambda r: (f"| {r['name']} | {r['mean']:.3f} | {r['std']:.3f} | {r['final']:.3f} | "  # noqa: E731
+                      f"{r['scale']:.4f} | {r['rejected']} |")
+    rows = []
     with ProcessPoolExecutor(a.jobs) as pool:
-        rows = list(pool.map(run, names, *zip(*[(a.recording, a.world, a.frames, a.camera_hz, a.images)] * len(names))))
+        for r in pool.map(run, names, *zip(*[(a.recording, a.world, a.frames, a.camera_hz, a.images)] * len(names))):
+            rows.append(r)
+            print(line(r), file=sys.stderr, flush=True)     # as each ends: a long run shows its progress
     print(f"\n{a.recording}: {rows[0]['frames']} pairs at {a.camera_hz:g} Hz, {rows[0]['distance']:.1f} m driven\n")
     print("| light | mean ‖P_err‖ [m] | σ [m] | final [m] | distance scale | frames rejected |")
     print("|---|---:|---:|---:|---:|---:|")
     for r in rows:
-        print(f"| {r['name']} | {r['mean']:.3f} | {r['std']:.3f} | {r['final']:.3f} | {r['scale']:.4f} | "
-              f"{r['rejected']} |")
+        print(line(r))
 
 
 if __name__ == "__main__":

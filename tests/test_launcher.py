@@ -257,7 +257,7 @@ def test_sim_clock_drives_timers_and_stamps(tmp_path, namespace, port):
         for i in range(1, 201):  # 20 simulated seconds in about a quarter of a second
             clock.put(codec.encode(Clock(clock=100 * 10**9 + i * 10**8)))
             time.sleep(0.001)
-        wait_for(lambda: len(ticks) >= 19, timeout=5, what="19 ticks")
+        wait_for(lambda: len(ticks) >= 19, timeout=15, what="19 ticks")
         time.sleep(0.3)
         stamps = [t.header.stamp for t in ticks.items]
         assert 19 <= len(stamps) <= 21

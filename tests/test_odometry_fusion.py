@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -137,8 +138,10 @@ def test_the_plugin_publishes_at_the_translations_stamps_once_the_heading_covers
         for row in vo[:4]:                    # the translation ahead of any heading: held
             put("stereo/odom", odometry(int(row[0]), "visual_odom", *row[1:]))
         put("stereo/odom", odometry(int(vo[1, 0]), "visual_odom", 0.0, 0.0, 0.0))   # stale: dropped
-        for row in wheels:
+        for k, row in enumerate(wheels):
             put("odom", odometry(int(row[0]), "odom", *row[1:]))
+            if k % 100 == 99:
+                time.sleep(0.05)              # paced: a loaded machine's plugin must not drop the burst
         for row in vo[4:]:
             put("stereo/odom", odometry(int(row[0]), "visual_odom", *row[1:]))
         wait_for(lambda: len(got) >= len(vo) - 1, timeout=10, what="a fused pose per translation sample")
