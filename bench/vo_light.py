@@ -26,6 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
 from visual_odometry import at, driven, errors, trajectory  # noqa: E402
+from vo_scale import distance_scale  # noqa: E402
 
 #: name → (world light, world surface, camera params) overrides. The first is the look before the
 #: world had a sun that moves: a fixed sun 40° up in the north-west, no shadows, no sand, a fixed gain.
@@ -79,14 +80,9 @@ def run(name: str, recording: Path, world_file: str, frames: int | None, hz: flo
         truth.append(pose)
         est.append(base_from_cam @ RigidTransform.from_matrix(result.pose) @ base_from_cam.inverse())
     err = errors(truth, est)
-    t_xy = np.array([p.translation[:2] for p in truth])
-    e_xy = np.array([p.translation[:2] for p in est])
-    span = 10
-    chord = lambda a: np.hypot(*(a[span:] - a[:-span]).T)  # noqa: E731
-    ok = chord(t_xy) > 0.5
+    scale = distance_scale(np.array([p.translation[:2] for p in est]), np.array([p.translation[:2] for p in truth]))
     return {"name": name, "frames": len(stamps), "distance": driven(gs, gt, stamps), "mean": float(err.mean()),
-            "std": float(err.std()), "final": float(err[-1]), "rejected": rejected,
-            "scale": float(np.median(chord(e_xy)[ok] / chord(t_xy)[ok])) if ok.any() else float("nan")}
+            "std": float(err.std()), "final": float(err[-1]), "rejected": rejected, "scale": scale}
 
 
 def main() -> None:

@@ -44,10 +44,16 @@ def score(path: Path, tracking: int, stereo: int, frames: int | None) -> tuple[f
         est.append((base_from_cam @ RigidTransform.from_matrix(result.pose) @ base_from_cam.inverse()).translation[:2])
     est = np.array(est)
     truth = np.array([at(gs, gt, int(s)).translation[:2] for s in stamps])
-    chord = lambda a: np.hypot(*(a[SPAN:] - a[:-SPAN]).T)
-    ok = chord(truth) > 0.5
     err = np.hypot(*((est - est[0]) - (truth - truth[0])).T)
-    return float(np.median(chord(est)[ok] / chord(truth)[ok])), float(err.mean()), float(err[-1])
+    return distance_scale(est, truth), float(err.mean()), float(err[-1])
+
+
+def distance_scale(est: np.ndarray, truth: np.ndarray, span: int = SPAN) -> float:
+    """The median over every pair of samples ``span`` apart (≥ 0.5 m apart in truth) of the
+    estimate's chord over the truth's (N×2 each): a distance scale that jitter does not lengthen."""
+    chord = lambda a: np.hypot(*(a[span:] - a[:-span]).T)  # noqa: E731
+    ok = chord(truth) > 0.5
+    return float(np.median(chord(est)[ok] / chord(truth)[ok])) if ok.any() else float("nan")
 
 
 def main() -> None:
