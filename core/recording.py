@@ -10,7 +10,8 @@ bytes (message encoding ``sojourn``), so nothing received is lost. Either way th
 opens the file, and ``read_messages`` gives back the exact messages. ``log_time`` is the receive
 time on the run's clock, ``publish_time`` the header stamp.
 
-Chunks are compressed (lz4 by default, zstd or none) and closed at least every
+Chunks are compressed (lz4 by default, zstd or none; with lz4 a chunk it hardly shrinks, such as
+camera images or float clouds, is stored raw: see :data:`LZ4_MIN_SAVING`) and closed at least every
 ``flush_period_s``, so a recorder that is killed loses about that much; :func:`read_messages`
 reads such a file (it has no footer) up to its last complete chunk and warns instead of failing.
 """
@@ -60,6 +61,12 @@ ENCODINGS = ("protobuf", "json")  # how the types with a Foxglove form are writt
 # Chunk compression: lz4 decompresses 5-13x faster than zstd, which saves only ~12 % on a depth
 # cloud (float coordinates hardly compress); zstd makes JSON and images smaller. Foxglove opens all.
 COMPRESSIONS = {"lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD, "none": CompressionType.NONE}
+# With lz4, a chunk that it shrinks by less than this share is stored as it is (MCAP compresses
+# per chunk; Foxglove reads either). Break-even on a SATA SSD: reading a fifth more of a chunk at
+# ~0.5 GB/s costs about what lz4's decompression of all of it at ~2.5 GB/s (measured here) does;
+# from the page cache the raw chunk always wins. Camera images (lz4 saves ~16 %) and float
+# clouds (~0 %) go raw; depth images (~25 %), TF, odometry and JSON stay compressed.
+LZ4_MIN_SAVING = 0.2
 
 
 _CODECS = {foxglove.ENCODING: foxglove, foxglove_protobuf.ENCODING: foxglove_protobuf}
@@ -112,6 +119,39 @@ class _PackedChunkIndexes:
         builder.write(self._data)
 
 
+class _ChunkWriter(Writer):
+    """mcap's Writer, but with lz4 a chunk that compresses by less than :data:`LZ4_MIN_SAVING`
+    is written uncompressed.
+
+    The writer's chunk finalisation is private; this overrides it by its mangled name, tries
+    lz4 on the chunk's bytes and, when it does not pay, has the writer store that chunk raw.
+    A mcap version whose writer is laid out otherwise keeps plain lz4 (checked at start)."""
+
+    def __init__(self, stream: Any, chunk_size: int, compression: CompressionType):
+        super().__init__(stream, chunk_size=chunk_size, compression=compression)
+        self.raw_chunks = self.compressed_chunks = 0
+        builder = getattr(self, "_Writer__chunk_builder", None)
+        self._adaptive = (compression == CompressionType.LZ4 and hasattr(self, "_Writer__compression")
+                          and hasattr(getattr(builder, "record_writer", None), "_buffer"))
+        if compression == CompressionType.LZ4 and not self._adaptive:
+            log.debug("mcap %s: every chunk lz4-compressed (the writer changed)", _pkg.version("mcap"))
+
+    def _Writer__finalize_chunk(self) -> None:
+        builder = self._Writer__chunk_builder
+        if not self._adaptive or not builder or builder.num_messages == 0:
+            return super()._Writer__finalize_chunk()
+        data = builder.record_writer._buffer.getbuffer()
+        pays = len(lz4.frame.compress(data)) <= (1 - LZ4_MIN_SAVING) * len(data)
+        del data  # a BytesIO cannot be written to while a view of it is held
+        self.compressed_chunks += pays
+        self.raw_chunks += not pays
+        self._Writer__compression = CompressionType.LZ4 if pays else CompressionType.NONE
+        try:
+            super()._Writer__finalize_chunk()
+        finally:
+            self._Writer__compression = CompressionType.LZ4
+
+
 def _pack_chunk_indexes(writer: Writer) -> None:
     # The attribute is private to mcap's Writer; a version without it keeps its own list.
     attr = "_Writer__chunk_indices"
@@ -153,7 +193,7 @@ class McapRecorder:
             self._file = open(self.path, "wb")
         except OSError as e:
             raise RecordingError(f"cannot create recording {self.path}: {e.strerror or e}") from None
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression])
+        self._writer = _ChunkWriter(self._file, chunk_size, COMPRESSIONS[compression])
         _pack_chunk_indexes(self._writer)
         try:
             with self._lock, self._guard():
@@ -449,17 +489,27 @@ def _chunk_records(chunk: Chunk) -> list:
         raise McapError(f"chunk compression {chunk.compression!r} is not one this reader knows")
     if chunk.uncompressed_crc != 0 and zlib_ng.crc32(data) != chunk.uncompressed_crc:
         raise McapError(f"chunk at log time {chunk.message_start_time} fails its CRC (damaged)")
-    stream, records = ReadDataStream(io.BytesIO(data)), []
-    read = {Opcode.CHANNEL: lambda n: Channel.read(stream), Opcode.SCHEMA: lambda n: Schema.read(stream),
-            Opcode.MESSAGE: lambda n: McapMessage.read(stream, n)}
-    while stream.count < len(data):
-        opcode, length = stream.read1(), stream.read8()
-        reader = read.get(opcode)
-        if reader is None:
-            stream.read(length)   # a record type chunks may hold that this reader does not use
-        else:
-            records.append(reader(length))
+    # Messages are parsed here rather than by mcap's Message.read: their data is a view into the
+    # chunk, not a copy (a megabyte image's read is mostly such copies).
+    view, records, at = memoryview(data), [], 0
+    while at < len(data):
+        opcode, length = _RECORD_HEAD.unpack_from(view, at)
+        at += _RECORD_HEAD.size
+        if at + length > len(data):
+            raise McapError(f"chunk at log time {chunk.message_start_time} has a record past its end")
+        if opcode == Opcode.MESSAGE:
+            channel_id, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(view, at)
+            records.append(McapMessage(channel_id=channel_id, sequence=sequence, log_time=log_time,
+                                       publish_time=publish_time, data=view[at + _MESSAGE_HEAD.size:at + length]))
+        elif opcode in (Opcode.CHANNEL, Opcode.SCHEMA):
+            cls = Channel if opcode == Opcode.CHANNEL else Schema
+            records.append(cls.read(ReadDataStream(io.BytesIO(view[at:at + length]))))
+        at += length   # other record types chunks may hold are not used here
     return records
+
+
+_RECORD_HEAD = struct.Struct("<BQ")      # opcode, record length
+_MESSAGE_HEAD = struct.Struct("<HIQQ")   # channel id, sequence, log time, publish time
 
 
 def _topic_filter(topics: Iterable[str] | None) -> Callable[[str], bool]:
@@ -479,11 +529,13 @@ def _topic_filter(topics: Iterable[str] | None) -> Callable[[str], bool]:
     return wanted
 
 
-def _decode(records: _Records, channel: Channel, data: bytes) -> Message:
+def _decode(records: _Records, channel: Channel, data: bytes | memoryview) -> Message:
     type_name = channel.metadata.get(TYPE_KEY, "")
     codec_ = _CODECS.get(channel.message_encoding)
     if codec_ is not None:
         schema = records.schemas.get(channel.schema_id)
+        if codec_ is not foxglove_protobuf:   # protobuf parses a view; json.loads wants bytes
+            data = bytes(data)
         return codec_.from_record(type_name, data, schema.name if schema else None)
     if channel.message_encoding == RAW_ENCODING:
         return codec.decode(data)
@@ -534,7 +586,7 @@ def convert(src: str | os.PathLike, dst: str | os.PathLike, encoding: str = "pro
             if msg is None:   # raw, or a type this process cannot rebuild: the bytes as they were
                 schema = records.schemas.get(channel.schema_id)
                 rec._add(channel.topic, type_name, channel.message_encoding, schema.name if schema else type_name,
-                         schema.encoding if schema else "", schema.data if schema else b"", message.data,
+                         schema.encoding if schema else "", schema.data if schema else b"", bytes(message.data),
                          message.log_time, message.publish_time)
                 counts["copied"] += 1
             else:
@@ -684,7 +736,7 @@ def replay(path: str | os.PathLike, session: zenoh.Session, namespace_remap: dic
                 if stop.is_set():
                     break
                 if channel.message_encoding == RAW_ENCODING:
-                    payload = message.data
+                    payload = bytes(message.data)
                 else:
                     try:
                         payload = codec.encode(_decode(records, channel, message.data))

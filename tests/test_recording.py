@@ -23,7 +23,7 @@ from sojourn.core import bus, codec
 from sojourn.core.message import _REGISTRY, Message
 from sojourn.core.node import NodeRuntime
 from sojourn.core.recording import (
-    McapRecorder, RecordingError, convert, format_info, read_messages, record, replay, summarize,
+    LZ4_MIN_SAVING, McapRecorder, RecordingError, convert, format_info, read_messages, record, replay, summarize,
 )
 from sojourn.core.tf import TfBroadcaster, to_msg
 from sojourn.core.transforms import RigidTransform
@@ -545,3 +545,27 @@ def test_record_stops_cleanly_on_sigterm(tmp_path, endpoint, peers):
     assert proc.returncode == 0 and out.strip() == "3"
     s = summarize(path)
     assert not s["truncated"] and s["message_count"] == 3
+
+
+def test_lz4_leaves_a_chunk_raw_when_compressing_it_does_not_pay(tmp_path):
+    # Noise images hardly compress (camera images: lz4 saves ~16 %, and decompressing costs more
+    # than reading the bytes saved); odometry's protobuf is mostly repeated fields.
+    from sojourn.schemas import Header, Image
+    rng = np.random.default_rng(3)
+    images = [Image.from_array(rng.integers(0, 256, (120, 160), dtype=np.uint8), "mono8",
+                               Header(stamp=T + i, frame_id="cam")) for i in range(6)]
+    odoms = [Odometry(header=Header(stamp=T + i, frame_id="odom"), child_frame_id="base_link") for i in range(400)]
+    path = tmp_path / "mixed.mcap"
+    with McapRecorder(path, compression="lz4", flush_period_s=3600) as rec:
+        for i, m in enumerate(images):
+            rec.write("robot/image", m, T + i)
+        rec.flush()                                  # a chunk of images alone
+        for i, m in enumerate(odoms):
+            rec.write("robot/odom", m, T + 10 + i)
+    with open(path, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    kinds = [(c.compression, c.compressed_size / c.uncompressed_size) for c in chunks]
+    assert kinds[0][0] == "" and kinds[0][1] == 1.0, kinds
+    assert kinds[-1][0] == "lz4" and kinds[-1][1] < 1 - LZ4_MIN_SAVING, kinds
+    back = [m for *_, m in read_messages(path)]
+    assert back == images + odoms

@@ -3,10 +3,11 @@ plain object the navigator calls at every command time (pure functions of their 
 
 ``PursuitController`` is pure pursuit (Coulter 1992) on the plan's polyline, with what this rover
 needs on top: it turns on the spot when the plan points more than ``in_place_angle`` away (Table
-6.1's IN_PLACE, which the rover does and a car cannot), it slows for curvature (the turn rate is
-capped, so a tight arc at full speed would be swung wide into the rocks the plan avoids), for the
-hazard cost under its lookahead, and on the approach to the goal, and it limits accelerations, so
-a replan or a jump of the estimate never makes it lurch.
+6.1's IN_PLACE, which the rover does and a car cannot), it slows on arcs tighter than a radius
+(the steering and the capped turn rate must keep up, or the arc is swung wide into the rocks the
+plan avoids; Macenski et al. 2023, "Regulated pure pursuit for robot path tracking"), for the
+hazard cost under its lookahead when a rock is close, and on the approach to the goal, and it
+limits accelerations, so a replan or a jump of the estimate never makes it lurch.
 """
 
 from __future__ import annotations
@@ -47,14 +48,25 @@ class PursuitConfig(BaseModel):
     lookahead_m: float = Field(0.6, gt=0, description="pure pursuit's lookahead along the plan, m")
     in_place_angle: float = Field(0.8, gt=0, le=math.pi, description="turn on the spot when the lookahead point "
                                   "is further off the heading than this, rad (and resume below half of it)")
-    curvature_slowdown: float = Field(0.5, ge=0, description="speed × 1 / (1 + this × |κ| × lookahead): slower "
-                                      "on tight arcs")
-    hazard_slowdown: float = Field(0.6, ge=0, le=1, description="at the highest traversable cost under the "
-                                   "lookahead, the speed drops by this fraction")
+    min_radius_m: float = Field(0.9, gt=0, description="on arcs tighter than this radius the speed drops in "
+                                "proportion (v × R / this), so the steering keeps up; wider arcs are driven "
+                                "at full speed (Macenski et al. 2023's regulated pure pursuit, its default)")
+    hazard_free_cost: float = Field(0.25, ge=0, lt=1, description="hazard costs (0–1 of the traversable range) "
+                                    "up to this do not slow the rover: with the hazard map's default decay "
+                                    "0.25 is ~0.35 m of clearance beyond the footprint, four stopping "
+                                    "distances at 0.25 m/s")
+    hazard_slowdown: float = Field(0.6, ge=0, le=1, description="from hazard_free_cost up to the highest "
+                                   "traversable cost under the lookahead, the speed drops linearly by up to "
+                                   "this fraction")
     approach_m: float = Field(0.8, gt=0, description="within this of the goal the speed ramps down")
     goal_tolerance_m: float = Field(0.25, gt=0, description="the goal counts as reached within this, m")
     max_accel: float = Field(0.4, gt=0, description="m/s² either way")
     max_angular_accel: float = Field(1.5, gt=0, description="rad/s² either way")
+
+
+def _over(value: float, floor: float) -> float:
+    """Where ``value`` (0–1) lies between ``floor`` and 1, clipped to 0–1."""
+    return min(max((value - floor) / (1.0 - floor), 0.0), 1.0)
 
 
 class PursuitController:
@@ -103,8 +115,8 @@ class PursuitController:
             return self._limited(0.0, w, velocity, dt, self.progress, remaining, False, True)
         dist2 = max(xr * xr + yr * yr, 1e-9)
         kappa = 2.0 * yr / dist2
-        v = c.speed / (1.0 + c.curvature_slowdown * abs(kappa) * c.lookahead_m)
-        v *= 1.0 - c.hazard_slowdown * min(max(cost_ahead, 0.0), 1.0)
+        v = c.speed * min(1.0, 1.0 / (max(abs(kappa), 1e-9) * c.min_radius_m))
+        v *= 1.0 - c.hazard_slowdown * _over(cost_ahead, c.hazard_free_cost)
         v = min(v, c.speed * max(to_end / c.approach_m, 0.0) + c.min_speed)
         v = max(v, c.min_speed)
         w = kappa * v
