@@ -29,7 +29,8 @@ class Recorder(Plugin):
                                     "paths, poses, logs) are written: protobuf (arrays as raw bytes, 10-25x faster "
                                     "to decode) or JSON (arrays as base64 text); other types are JSON either way")
         compression: Literal["lz4", "zstd", "none"] = Field(
-            "lz4", description="chunk compression: with lz4 a depth cloud reads 3x faster than with zstd "
+            "lz4", description="chunk compression: with lz4 a depth cloud reads 3x faster than with zstd, "
+                               "and chunks lz4 shrinks by < 20 % (camera images, clouds) are stored raw "
                                "(docs/benchmarks.md); zstd makes JSON and images 15-30 % smaller")
         flush_period_s: float = Field(1.0, gt=0, description="the file is flushed at least this often; "
                                                               "a crash loses about this much")
