@@ -10,6 +10,7 @@ name: mission
 namespace: rover
 clock: sim
 bus: {listen: ["tcp/127.0.0.1:${port}"]}   # --arg port=7450: beside another run
+sigint_timeout_s: 15              # the SLAM saves its map and the recorder closes its file on stop
 args:
   port: 7447
   out: runs/mission/mission.mcap
