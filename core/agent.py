@@ -38,6 +38,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from sojourn.core import bus
 from sojourn.core.bus import BusConfig
 from sojourn.core.signals import Flag, stop_on_signals
+from sojourn.core.threads import plugin_env
 
 
 class AgentConfig(BaseModel):
@@ -132,7 +133,7 @@ class Agent:
             raise ValueError(f"plugin {name!r} of namespace {ns!r} is already running (pid {old.proc.pid})")
         cmd = plugin_command(r["plugin"], name, ns, self.endpoint, r.get("clock", "wall"),
                              r.get("params", {}), r.get("remap", {}))
-        env = {**os.environ, **{k: str(v) for k, v in r.get("env", {}).items()}, "PYTHONUNBUFFERED": "1",
+        env = {**plugin_env({k: str(v) for k, v in r.get("env", {}).items()}), "PYTHONUNBUFFERED": "1",
                bus.ENV_ENDPOINT: self.endpoint, bus.ENV_NAMESPACE: ns, bus.ENV_HOST: self.name}
         proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, process_group=0, preexec_fn=die_with_parent)

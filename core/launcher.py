@@ -28,6 +28,7 @@ import zenoh
 
 from sojourn.core import bus
 from sojourn.core.launch import Launch, PluginSpec
+from sojourn.core.threads import plugin_env
 
 _PR_SET_PDEATHSIG = 1
 _COLORS = ["36", "32", "33", "35", "34", "96", "92", "93", "95", "94"]
@@ -304,7 +305,7 @@ class Launcher:
             return
         cmd = plugin_command(spec.plugin, spec.name, self.spec.namespace, self.endpoint, spec.clock or self.spec.clock,
                              spec.params, spec.remap)
-        env = {**os.environ, **spec.env, "PYTHONUNBUFFERED": "1", bus.ENV_ENDPOINT: self.endpoint,
+        env = {**plugin_env(spec.env), "PYTHONUNBUFFERED": "1", bus.ENV_ENDPOINT: self.endpoint,
                bus.ENV_NAMESPACE: self.spec.namespace, bus.ENV_HOST: bus.host_name()}
         child.proc = _Local(cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, process_group=0, preexec_fn=die_with_parent)

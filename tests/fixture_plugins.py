@@ -104,7 +104,19 @@ class Logger(Plugin):
         self.log.info("tick %d", self.n)
 
 
-__all__ = ["Crasher", "Logger", "Relay", "SlowSink", "Stubborn", "Ticker"]
+class ThreadReport(Plugin):
+    """Logs the thread counts its compute libraries took (OpenCV's as the library reports it)."""
+
+    def on_start(self) -> None:
+        import os
+
+        import cv2
+        names = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OPENCV_FOR_THREADS_NUM")
+        self.log.info("threads %s opencv=%d", " ".join(f"{k}={os.environ.get(k)}" for k in names),
+                      cv2.getNumThreads())
+
+
+__all__ = ["Crasher", "Logger", "Relay", "SlowSink", "Stubborn", "ThreadReport", "Ticker"]
 
 
 class SlowSampler(Plugin):

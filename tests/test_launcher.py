@@ -152,6 +152,21 @@ def test_crash_is_reported_with_its_status_and_fails_the_run(tmp_path, namespace
     assert "steady" in summary and "exit 0" in summary and "exit 3" in summary
 
 
+def test_a_plugin_gets_one_thread_per_library_unless_its_env_says(tmp_path, namespace, port):
+    f = run_file(tmp_path, namespace, port, """
+        plugins:
+          - {name: plain, plugin: fixture_plugins:ThreadReport}
+          - name: wide
+            plugin: fixture_plugins:ThreadReport
+            env: {OMP_NUM_THREADS: "2", OPENCV_FOR_THREADS_NUM: "2"}
+        """)
+    out = sojourn("launch", str(f), "--for", "4")
+    assert out.returncode == 0, out.stdout
+    lines = {line.split("]")[0].strip("["): line for line in out.stdout.splitlines() if "threads OMP" in line}
+    assert "OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 OPENCV_FOR_THREADS_NUM=1 opencv=1" in lines["plain"], out.stdout
+    assert "OMP_NUM_THREADS=2 OPENBLAS_NUM_THREADS=1 OPENCV_FOR_THREADS_NUM=2 opencv=2" in lines["wide"], out.stdout
+
+
 def test_required_plugin_ends_the_run_and_respawn_restarts(tmp_path, namespace, port):
     f = run_file(tmp_path, namespace, port, f"""
         plugins:
