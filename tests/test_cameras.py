@@ -239,6 +239,18 @@ def test_stereo_texture_is_fixed_to_the_world(tiny_scene):
     assert np.array_equal(albedo(pts), albedo(pts.copy())) and 0.15 < albedo(pts).min() < albedo(pts).max() < 0.85
 
 
+def test_the_pair_rendered_on_two_threads_is_the_pair_rendered_eye_after_eye(tiny_scene):
+    params = StereoCamera.Params(tilt_deg=20.0, width=212, height=200, sun_azimuth_deg=120, sun_elevation_deg=25)
+    base = RigidTransform.from_xyz_yaw(-2.0, 0.3, 0.065, 0.2)
+    pair = StereoRenderer(tiny_scene, params).render(base, 7)
+    cam = StereoRenderer(tiny_scene, params)     # the same steps, one eye and then the other
+    sun = cam.sun_at(7)
+    light = {side: cam.light_eye(base @ t, base, sun) for side, t in cam.base_from_optical.items()}
+    gain = cam.exposure.meter(light["left"])
+    for side in ("left", "right"):
+        assert np.array_equal(pair[side], cam.exposure.image(light[side], gain, cam.rng)), side
+
+
 def _value_noise_in_numpy(points: np.ndarray, cell: float, seed: int) -> np.ndarray:
     """The texture's value noise written out in whole-array numpy: lattice corners hashed with
     wrapping uint64 arithmetic (a splitmix64-like finaliser), smoothstep weights in float32."""

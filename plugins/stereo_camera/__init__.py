@@ -24,6 +24,7 @@ between the eyes, pitched down by ``tilt_deg``) → ``stereo_left_link`` / ``ste
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache
 
 import numpy as np
@@ -72,7 +73,7 @@ def _mix01(h):
     return np.float32(h >> np.uint64(40)) * np.float32(1.0 / (1 << 24))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)   # nogil: the two eyes are textured on two threads at once
 def _octave(out, points, cell, weight, salt, p0, p1, p2):
     """Adds ``weight`` × the value noise of one octave at each point to ``out`` (float32). One pass
     over the points instead of numpy's two dozen whole-array temporaries: the stereo pair's
@@ -189,10 +190,10 @@ def radiance(hits: dict[str, np.ndarray], towards_sun: np.ndarray, light: Light,
     direct = direct_scale * np.clip(normals @ towards_sun, 0.0, None)
     if lit is not None:
         direct = direct * lit
-    a = albedo(pts, seed)
     ground = ids == 0
-    if ground.any():
-        a[ground] = ground_albedo(pts[ground], surface, seed)
+    a = np.empty(len(pts), dtype=np.float32)
+    a[~ground] = albedo(pts[~ground], seed)
+    a[ground] = ground_albedo(pts[ground], surface, seed)
     out[hit] = a * (direct + diffuse_flat * (1.0 + normals[:, 2]) / 2.0)
     return out
 
@@ -217,6 +218,7 @@ class StereoRenderer:
         self.base_from_optical = {side: self.mount @ eye @ OPTICAL_FROM_LINK for side, eye in self.eyes.items()}
         self.exposure = AutoExposure(p.exposure)
         self.first_stamp: int | None = None
+        self._eyes = ThreadPoolExecutor(max_workers=2, thread_name_prefix="stereo-eye")
 
     def sun_at(self, stamp: int) -> np.ndarray:
         """Unit vector towards the sun at ``stamp`` (ns): the camera's fixed sun if its params pin
@@ -258,8 +260,12 @@ class StereoRenderer:
     def render(self, world_from_base: RigidTransform, stamp: int = 0) -> dict[str, np.ndarray]:
         """Both images at ``stamp`` (ns); one exposure for the pair, metered on the left eye."""
         towards_sun = self.sun_at(stamp)
-        light = {side: self.light_eye(world_from_base @ t, world_from_base, towards_sun)
-                 for side, t in self.base_from_optical.items()}
+        # The eyes on two threads: open3d's casts and the texture's numba passes release the GIL,
+        # so the pair costs a little more than one eye's wall time (one core each, no more).
+        sides = list(self.base_from_optical)
+        light = dict(zip(sides, self._eyes.map(
+            lambda side: self.light_eye(world_from_base @ self.base_from_optical[side], world_from_base,
+                                        towards_sun), sides)))
         gain = self.exposure.meter(light["left"])
         return {side: self.exposure.image(v, gain, self.rng) for side, v in light.items()}
 
