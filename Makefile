@@ -36,17 +36,16 @@ lock:
 # The whole mission (launch/mission.yaml): the figure-eight through the rock field with every
 # sensor on, in lockstep, visual odometry and the RGB-D scan made live, and the SLAM on LiDAR +
 # visual odometry mapping as the rover drives; then the error report and every sensor combination
-# on the recording. Fast profile: 4x the thesis's speed and turn rate (0.2 m/s, 0.2 rad/s) at the
-# thesis's 1 ms physics step, about 8 minutes here; the thesis's own is `sojourn launch launch/mission.yaml`.
-# (--arg step=0.002 halves the physics: the same drive to 1 % of the odometry's drift, 47 s less here,
-# but the cameras' images are not the same to the bit, and the visual odometry's one draw moved from
-# 0.268 to 0.490 m: it is kept at 1 ms until the figures are quoted over seeds, issue 16.)
+# on the recording. Fast profile: 4x the thesis's speed and turn rate (0.2 m/s, 0.2 rad/s) at a 2 ms
+# physics step (the thesis's 1 ms drives the same figure-eight to 1 % of the odometry's drift at twice
+# the simulator's cost; the cameras' images differ in their last bits, so the figures are quoted over
+# seeds of this profile: README, Results); the thesis's own is `sojourn launch launch/mission.yaml`.
+FAST := --arg speed=0.2 --arg max_turn=0.2 --arg step=0.002
 demo: $(STAMP)
 	@rm -rf runs/demo && mkdir -p runs/demo
-	@echo "demo: the mission, fast profile (0.2 m/s, 0.2 rad/s; the thesis drove at 0.05): the rover drives the"
+	@echo "demo: the mission, fast profile (0.2 m/s, 0.2 rad/s, 2 ms physics; the thesis drove at 0.05): the rover drives the"
 	@echo "demo: figure-eight with every sensor on, live SLAM on LiDAR + visual odometry; the follower ends the run"
-	$(BIN)/sojourn launch launch/mission.yaml --for 1500 --arg speed=0.2 --arg max_turn=0.2 \
-		--arg out=runs/demo/mission.mcap --arg maps=runs/demo/slam
+	$(BIN)/sojourn launch launch/mission.yaml --for 1500 $(FAST) --arg out=runs/demo/mission.mcap --arg maps=runs/demo/slam
 	$(BIN)/sojourn info runs/demo/mission.mcap
 	$(BIN)/sojourn eval runs/demo/mission.mcap --estimate rover/slam/pose --estimate rover/stereo/odom \
 		--estimate rover/odom --anchor estimate --map runs/demo/slam/map.yaml -o runs/demo/report
