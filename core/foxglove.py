@@ -109,7 +109,10 @@ def _raw(data: bytes | str) -> bytes:
 
 
 def _unbytes(data: bytes | str, dtype: np.dtype) -> np.ndarray:
-    return np.frombuffer(_raw(data), dtype=_le(dtype)).astype(dtype)  # native, writable
+    # A read-only view of the field's bytes where they are in native order (as a message from the
+    # bus is: codec.py), else a native copy: an image's copy was a third of its read.
+    arr = np.frombuffer(_raw(data), dtype=_le(dtype))
+    return arr if arr.dtype == dtype else arr.astype(dtype)
 
 
 _IDENTITY = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}

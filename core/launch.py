@@ -15,7 +15,7 @@
         plugin: synthetic_scan      # an entry point of the sojourn.plugins group
         params: {rate_hz: "${rate}"}
         remap: {scan: lidar/scan}   # input/output name -> key
-        env: {OMP_NUM_THREADS: "1"}
+        env: {OMP_NUM_THREADS: "2"}   # every plugin has one thread per library (core/threads.py)
         host: mast                  # run it on that computer (default: where the launcher runs)
         respawn: false
         required: false
