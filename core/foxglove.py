@@ -110,7 +110,7 @@ def _raw(data: bytes | str) -> bytes:
 
 def _unbytes(data: bytes | str, dtype: np.dtype) -> np.ndarray:
     # A read-only view of the field's bytes where they are in native order (as a message from the
-    # bus is: codec.py), else a native copy: an image's copy was a third of its read.
+    # bus is: codec.py), else a native copy; the copy was 5-20 % of a camera image's read.
     arr = np.frombuffer(_raw(data), dtype=_le(dtype))
     return arr if arr.dtype == dtype else arr.astype(dtype)
 
