@@ -167,6 +167,13 @@ def test_a_plugin_gets_one_thread_per_library_unless_its_env_says(tmp_path, name
     assert "OMP_NUM_THREADS=2 OPENBLAS_NUM_THREADS=1 OPENCV_FOR_THREADS_NUM=2 opencv=2" in lines["wide"], out.stdout
 
 
+def test_plugin_env_the_user_and_the_launch_file_win_over_one_thread():
+    from sojourn.core.threads import ONE_THREAD, plugin_env
+    env = plugin_env({"OPENBLAS_NUM_THREADS": "4"}, base={"OMP_NUM_THREADS": "3", "HOME": "/h"})
+    assert env["OMP_NUM_THREADS"] == "3" and env["OPENBLAS_NUM_THREADS"] == "4" and env["HOME"] == "/h"
+    assert all(env[k] == v for k, v in ONE_THREAD.items() if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"))
+
+
 def test_required_plugin_ends_the_run_and_respawn_restarts(tmp_path, namespace, port):
     f = run_file(tmp_path, namespace, port, f"""
         plugins:
