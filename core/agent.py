@@ -38,7 +38,6 @@ from pydantic import BaseModel, ConfigDict, Field
 from sojourn.core import bus
 from sojourn.core.bus import BusConfig
 from sojourn.core.signals import Flag, stop_on_signals
-from sojourn.core.threads import plugin_env
 
 
 class AgentConfig(BaseModel):
@@ -126,15 +125,14 @@ class Agent:
         query.reply(query.key_expr, json.dumps(answer))
 
     def _start(self, r: dict[str, Any]) -> dict[str, Any]:
-        from sojourn.core.launcher import die_with_parent, plugin_command
+        from sojourn.core.launcher import die_with_parent, plugin_command, plugin_environ
         ns, name = r["namespace"], bus.check_name(r["name"], "plugin name")
         old = self.plugins.get((ns, name))
         if old is not None and old.proc.poll() is None:
             raise ValueError(f"plugin {name!r} of namespace {ns!r} is already running (pid {old.proc.pid})")
         cmd = plugin_command(r["plugin"], name, ns, self.endpoint, r.get("clock", "wall"),
                              r.get("params", {}), r.get("remap", {}))
-        env = {**plugin_env({k: str(v) for k, v in r.get("env", {}).items()}), "PYTHONUNBUFFERED": "1",
-               bus.ENV_ENDPOINT: self.endpoint, bus.ENV_NAMESPACE: ns, bus.ENV_HOST: self.name}
+        env = plugin_environ({k: str(v) for k, v in r.get("env", {}).items()}, self.endpoint, ns, self.name)
         proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, process_group=0, preexec_fn=die_with_parent)
         p = _Plugin(ns, name, proc)

@@ -59,6 +59,13 @@ def plugin_command(plugin: str, name: str, namespace: str, endpoint: str, clock:
             "--remap-json", json.dumps(remap)]
 
 
+def plugin_environ(env: dict[str, str], endpoint: str, namespace: str, host: str) -> dict[str, str]:
+    """The environment a plugin process starts with, here or on an agent's computer: this one's,
+    one thread per compute library (``core/threads.py``), the launch file's ``env:``, the bus."""
+    return {**plugin_env(env), "PYTHONUNBUFFERED": "1", bus.ENV_ENDPOINT: endpoint, bus.ENV_NAMESPACE: namespace,
+            bus.ENV_HOST: host}
+
+
 class _Local(subprocess.Popen):
     def signal_group(self, sig: signal.Signals) -> None:
         try:
@@ -305,8 +312,7 @@ class Launcher:
             return
         cmd = plugin_command(spec.plugin, spec.name, self.spec.namespace, self.endpoint, spec.clock or self.spec.clock,
                              spec.params, spec.remap)
-        env = {**plugin_env(spec.env), "PYTHONUNBUFFERED": "1", bus.ENV_ENDPOINT: self.endpoint,
-               bus.ENV_NAMESPACE: self.spec.namespace, bus.ENV_HOST: bus.host_name()}
+        env = plugin_environ(spec.env, self.endpoint, self.spec.namespace, bus.host_name())
         child.proc = _Local(cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, process_group=0, preexec_fn=die_with_parent)
         color = _COLORS[self.children.index(child) % len(_COLORS)]

@@ -5,9 +5,10 @@ core on their own. In a launched graph a dozen such processes share the machine,
 buy no speed: they wait for the cores the other plugins hold, and OpenMP's idle workers spin
 before they sleep. Measured on a 2-core machine (``bench/threads.py``): a stereo pair's rendering
 took half the CPU on one thread per library and less wall time (208 → 129 ms beside the eyes' own
-two threads); in the navigation demo's lockstep graph that camera's CPU had been a third of the run's. So the launcher and the agent start every plugin with one
-thread per library, unless the user's environment or the plugin's ``env:`` in the launch file says
-otherwise (``env: {OMP_NUM_THREADS: "2"}`` gives one plugin two). Work split among threads over
+two threads); in the navigation demo's lockstep graph that camera's CPU had been a third of the
+run's. So the launcher and the agent start every plugin with one thread per library, unless the
+user's environment or the plugin's ``env:`` in the launch file says otherwise
+(``env: {OMP_NUM_THREADS: "2"}`` gives one plugin two). Work split among threads over
 independent items (rays, pixels) gives the same results on any count.
 """
 

@@ -191,8 +191,9 @@ def radiance(hits: dict[str, np.ndarray], towards_sun: np.ndarray, light: Light,
     if lit is not None:
         direct = direct * lit
     ground = ids == 0
+    rock = ~ground
     a = np.empty(len(pts), dtype=np.float32)
-    a[~ground] = albedo(pts[~ground], seed)
+    a[rock] = albedo(pts[rock], seed)
     a[ground] = ground_albedo(pts[ground], surface, seed)
     out[hit] = a * (direct + diffuse_flat * (1.0 + normals[:, 2]) / 2.0)
     return out
@@ -265,10 +266,9 @@ class StereoRenderer:
         towards_sun = self.sun_at(stamp)
         # The eyes on two threads: open3d's casts and the texture's numba passes release the GIL,
         # so the pair costs a little more than one eye's wall time (one core each, no more).
-        sides = list(self.base_from_optical)
-        light = dict(zip(sides, self._eyes.map(
-            lambda side: self.light_eye(world_from_base @ self.base_from_optical[side], world_from_base,
-                                        towards_sun), sides)))
+        light = dict(zip(self.base_from_optical, self._eyes.map(
+            lambda t: self.light_eye(world_from_base @ t, world_from_base, towards_sun),
+            self.base_from_optical.values())))
         gain = self.exposure.meter(light["left"])
         return {side: self.exposure.image(v, gain, self.rng) for side, v in light.items()}
 
