@@ -40,6 +40,7 @@ def run(records, config: SlamConfig) -> tuple[float, float, Slam2D]:
     t = time.perf_counter()
     for r in records:
         slam.add_scan(r.stamp, r.scan, r.odom)
+    slam.finish()
     wall = time.perf_counter() - t
     return (records[-1].stamp - records[0].stamp) * 1e-9, wall, slam
 

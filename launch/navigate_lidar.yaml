@@ -43,6 +43,6 @@ plugins:
       # two nav_moderate recordings the mean error at the goals went 0.369 → 0.255 and 0.326 → 0.341 m).
       slam: {local: {refine_towards: odometry, rotation_weight: 200, translation_weight: 5,
                      prior_distance_weight: 1.0},
-             odometry_scale: {estimate: true},
+             odometry_scale: {estimate: true, evidence: all_matches},
              submaps: {grid: {hit_margin: 0.2}}}
     remap: {map: slam/map, map_binary: slam/map_binary, pose: slam/pose, path: slam/path}

@@ -158,6 +158,7 @@ def office_slam(config, seed: int, bias_deg_per_m: float, scale: float, max_rang
     for i, (p, o) in enumerate(zip(path, odom)):
         ranges = scan_at(world, p, rng, mount=mount, sigma=0.01, max_range=max_range)
         slam.add_scan(i * 100_000_000, Scan.from_ranges(ranges, BEAMS, slam.config.scan, mount), o)
+    slam.finish()
     wall_s = time.perf_counter() - t
     stamps, poses = slam.trajectory()
     truth = truth[(stamps // 100_000_000).astype(int)]

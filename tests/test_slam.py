@@ -42,6 +42,7 @@ def drive(config: SlamConfig | None = None, n: int = 520, heading_bias: float = 
             ranges, odom_i = corrupt(i, ranges, o)
         result = slam.add_scan(i * STEP_NS, Scan.from_ranges(ranges, BEAMS, cfg, MOUNT), odom_i)
         live.append((i, result))
+    slam.finish()
     stamps, _ = slam.trajectory()
     return slam, truth, odom, live, truth[(stamps // STEP_NS).astype(int)]
 
@@ -335,7 +336,8 @@ def test_the_odometry_scale_is_learnt_from_the_matches():
     def learnt(estimate: bool) -> float:
         config = SlamConfig.model_validate({
             "local": {"refine_towards": "odometry", "rotation_weight": 200, "translation_weight": 5},
-            "loop_closure": {"threshold": 1.0}, "odometry_scale": {"estimate": estimate}})
+            "loop_closure": {"threshold": 1.0},
+            "odometry_scale": {"estimate": estimate, "evidence": "all_matches"}})
         slam, *_ = drive(config, n=400, heading_bias=0.0, scale=1.05, world=pillar_field(1, 100), laps=1.0)
         assert slam.stats.matched > 150
         return slam.odometry_scale.value
@@ -523,7 +525,12 @@ def test_a_biased_odometry_round_an_office_loop_keeps_the_walls_straight():
     # office(): a 102 m loop of corridor; the odometry's heading drifts 0.3°/m and its distance is
     # 3 % long (the issue's case). The SLAM's long walls stay within a few cm of a line over 30 m,
     # the trajectory within decimetres of the truth where the odometry ends metres off.
-    row = office_slam(SlamConfig(), 0, 0.3, 1.03)
+    from pathlib import Path
+
+    from sojourn.plugins.slam.cli import load_config
+
+    indoor = load_config(str(Path(__file__).parents[1] / "plugins/slam/indoor.yaml"), [])
+    row = office_slam(indoor, 0, 0.3, 1.03)
     _, _, truth, _ = office_loop(0)
     # The first node is the map's origin and stays there through the loop closures (issue 14's
     # "turns about its start" is an early heading error carried round, not the origin moving).
@@ -531,5 +538,116 @@ def test_a_biased_odometry_round_an_office_loop_keeps_the_walls_straight():
     odom = drifting_odometry(truth, math.radians(0.3), 1.03)
     assert np.hypot(*(odom[-1, :2] - truth[-1, :2])) > 5.0
     assert row["loops"] >= 1
-    assert row["wall"] < 0.035, row
-    assert row["mean"] < 0.3 and row["aligned"] < 0.2, row
+    # With the building settings (indoor.yaml: the lines refine the matches, and teach the scale):
+    # 0.017 m, 0.044 m and 0.026 m here (2026-12-21); the defaults (the grid alone) 0.030, 0.149, 0.058 m.
+    assert row["wall"] < 0.025, row
+    assert row["mean"] < 0.08 and row["aligned"] < 0.05, row
+
+
+def _truth_submap_and_next_scan(at: int, scans: int, every: int = 4):
+    """``scans`` scans along office()'s corridor inserted into one submap at their true poses (a
+    scan every ``every`` poses from pose ``at``), and the next scan with its true pose."""
+    from sojourn.plugins.slam.submaps import Submap
+
+    world, path, truth, _ = office_loop(0)
+    rng = np.random.default_rng(at)
+    cfg = SlamConfig()
+
+    def scan(k):
+        return Scan.from_ranges(scan_at(world, path[k], rng, mount=MOUNT, sigma=0.01), BEAMS, cfg.scan, MOUNT)
+
+    submap = Submap(0, 0, truth[at], ProbabilityGrid(GridConfig()))
+    for n, k in enumerate(range(at, at + scans * every, every)):
+        s = scan(k)
+        submap.insert(n, truth[k], s.hits, s.misses, s.origin)
+    k = at + scans * every
+    return submap, scan(k).hits, truth[k]
+
+
+@pytest.mark.parametrize("scans", [1, 25])
+def test_a_match_to_the_returns_lines_is_not_pulled_short_as_the_grids_is(scans):
+    # The grid's ridge leans towards a wall's observed side, so a match against it comes short of
+    # the truth along the corridor, most against a young submap; the lines through the submap's own
+    # returns carry no such lean (12 places round the loop, no pull towards the truth).
+    from sojourn.plugins.slam.lines import LineMatchConfig, refine_to_lines
+    from sojourn.plugins.slam.matching import LocalMatchConfig, refine
+
+    grid_along, line_along, line_heading = [], [], []
+    for at in range(0, 1900, 160):
+        submap, hits, true = _truth_submap_and_next_scan(at, scans)
+        along = np.array([math.cos(true[2]), math.sin(true[2])])
+        pose, _ = refine(submap.field(1.0), hits, true, true, LocalMatchConfig(translation_weight=0, rotation_weight=0))
+        grid_along.append((pose[:2] - true[:2]) @ along)
+        # The matcher itself, without the SLAM's gates (the share of points on lines, the move
+        # from the grid's optimum): a young submap has lines at only part of the scan's points.
+        found = refine_to_lines(submap.line_map(LineMatchConfig(min_matched=0.0)), hits, true, true, 0.0, 0.0)
+        assert found is not None
+        line_along.append((found[0][:2] - true[:2]) @ along)
+        line_heading.append(math.remainder(found[0][2] - true[2], math.tau))
+    grid_along, line_along = np.array(grid_along), np.array(line_along)
+    if scans == 1:
+        assert grid_along.mean() < -0.03, grid_along
+    assert abs(line_along.mean()) < 0.5 * abs(grid_along.mean()), (line_along.mean(), grid_along.mean())
+    assert abs(np.mean(line_heading)) < math.radians(0.02), np.degrees(line_heading)
+
+
+def test_a_line_match_recovers_an_offset_start_and_refuses_a_scan_that_matches_nothing():
+    from sojourn.plugins.slam.lines import LineMap, LineMatchConfig, refine_to_lines, submap_points
+
+    submap, hits, true = _truth_submap_and_next_scan(400, 10)
+    lines = submap.line_map(LineMatchConfig())
+    # From a start a few cm and a fraction of a degree off (what the grid's refinement leaves), the
+    # same optimum as from the truth.
+    best = refine_to_lines(lines, hits, true, true, 0.0, 0.0)[0]
+    found = refine_to_lines(lines, hits, true + [0.03, -0.02, math.radians(0.4)], true, 0.0, 0.0)
+    assert found is not None
+    assert np.hypot(*(found[0][:2] - best[:2])) < 0.005 and abs(found[0][2] - best[2]) < math.radians(0.02), (found[0], best)
+    assert np.hypot(*(best[:2] - true[:2])) < 0.05 and abs(best[2] - true[2]) < math.radians(0.05), (best, true)
+    assert refine_to_lines(lines, hits + 50.0, true, true, 0.0, 0.0) is None     # nothing within reach
+    assert refine_to_lines(LineMap(np.zeros((2, 2)), LineMatchConfig()), hits, true, true, 0.0, 0.0) is None
+    # The submap keeps one point per voxel, the mean of the returns in it.
+    pts = submap_points(np.array([[0.01, 0.01], [0.02, 0.02], [0.3, 0.3]]), 0.025)
+    assert sorted(map(tuple, np.round(pts, 3))) == [(0.015, 0.015), (0.3, 0.3)]
+
+
+def test_loop_closure_searches_run_beside_the_scans_and_change_nothing_but_when_they_run():
+    # The searches run on their own thread and their closures enter `latency` scans later, so the
+    # result is the same with the thread and without, and a scan is not held up by a search.
+    import threading
+
+    class SlowSearches(Slam2D):
+        """Each search takes 0.3 s longer (a big submap, a slow machine): what the scans must not wait for."""
+        searches_on: set = set()
+
+        def _search(self, *job):
+            SlowSearches.searches_on.add(threading.current_thread().name)
+            time.sleep(0.3)
+            return super()._search(*job)
+
+    def run(background: bool, cls=Slam2D):
+        config = SlamConfig.model_validate({"loop_closure": {"background": background, "latency": 5}})
+        slam = cls(config)
+        world, rng = World(1), np.random.default_rng(1)
+        truth = loop_path(520, laps=1.25)
+        odom = drifting_odometry(truth, 0.012, 1.02)
+        took = []
+        for i, (t, o) in enumerate(zip(truth, odom)):
+            searches = len(slam._searches)
+            t0 = time.perf_counter()
+            slam.add_scan(i * STEP_NS, Scan.from_ranges(scan_at(world, t, rng, sigma=0.03, max_range=8.0), BEAMS,
+                                                        slam.config.scan, MOUNT), o)
+            if len(slam._searches) > searches:       # this scan started a search (and none was due)
+                took.append(time.perf_counter() - t0)
+        slam.finish()
+        return slam, took
+
+    on, _ = run(True)
+    off, _ = run(False)
+    assert on.stats.loop_closures >= 1 and on.stats.loop_searches > 20
+    assert on.stats.loop_closures == off.stats.loop_closures and on.stats.loop_searches == off.stats.loop_searches
+    assert np.array_equal(on.trajectory()[1], off.trajectory()[1])
+
+    slow, took = run(True, SlowSearches)
+    assert SlowSearches.searches_on and all(name.startswith("loop-closure") for name in SlowSearches.searches_on)
+    assert len(took) > 5 and np.median(took) < 0.15, took       # the scan did not wait for its 0.3 s search
+    assert np.array_equal(slow.trajectory()[1], on.trajectory()[1])

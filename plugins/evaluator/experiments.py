@@ -226,6 +226,7 @@ def slam_on(streams: Streams, scan: str, odom: str, config: SlamConfig) -> tuple
         if pose is None and not slam.nodes:
             continue
         slam.add_scan(stamp, s, pose)
+    slam.finish()
     wall = time.perf_counter() - t
     stamps, poses = slam.trajectory()
     if len(stamps) < 2:

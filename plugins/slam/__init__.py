@@ -91,6 +91,7 @@ class Slam(Plugin):
 
     def on_stop(self) -> None:
         self.drain(force_before=2 ** 63 - 1)
+        self.slam.finish()
         if self.params.save_to and self.slam.nodes:
             from pathlib import Path
 

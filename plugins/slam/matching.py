@@ -29,6 +29,7 @@ from pydantic import Field
 from sojourn.core.params import Settings
 
 from sojourn.plugins.slam.grid import ProbabilityGrid
+from sojourn.plugins.slam.lines import LineMatchConfig
 
 
 def rotation(theta: float) -> np.ndarray:
@@ -103,6 +104,13 @@ class LocalMatchConfig(Settings):
         "odometry then counts only through the search's penalty), or the odometry's prediction (Cartographer's "
         "way with an IMU: an odometry whose heading comes from a gyro is better than a match in a sparse field)")
     iterations: int = Field(10, ge=1, description="Gauss–Newton iterations at most")
+    refine_with: Literal["grid", "lines"] = Field(
+        "grid", description="what the refinement matches the scan to: the submap's blurred probability grid, or "
+        "the grid and then the lines through the submap's own returns (lines.py: no lean towards a wall's observed "
+        "side; for buildings: plugins/slam/indoor.yaml). The grid alone by default: among rocks few returns lie on "
+        "lines, and the figure-eight's LiDAR rows came out about 1 cm worse on each of five seeds with the few line "
+        "matches its first scans make")
+    lines: LineMatchConfig = Field(default_factory=LineMatchConfig, description="refine_with: lines")
     min_sigma_xy: float = Field(0.02, gt=0, description="floor of the match's σ in x and y, m")
     min_sigma_theta: float = Field(math.radians(0.5), gt=0, description="floor of the match's σ in θ, rad")
 
@@ -181,17 +189,19 @@ def refine(field: MatchField, points: np.ndarray, start: np.ndarray, prior: np.n
         else:
             lam *= 10
     jac_scan, residual_scan = jac * math.sqrt(n), r * math.sqrt(n)
-    return pose, _covariance(jac_scan, residual_scan, c)
+    return pose, point_covariance(jac_scan, residual_scan, c.min_sigma_xy, c.min_sigma_theta)
 
 
 #: σ of a match that pins nothing (x, y in m, θ in rad).
 _MAX_SIGMA = np.array([1.0, 1.0, 0.3])
 
 
-def _covariance(jac: np.ndarray, residual: np.ndarray, c: LocalMatchConfig) -> np.ndarray:
-    """σ² · (JᵀJ)⁻¹ of the scan term: large along directions the scan cannot pin (a corridor)."""
+def point_covariance(jac: np.ndarray, residual: np.ndarray, min_sigma_xy: float, min_sigma_theta: float
+                     ) -> np.ndarray:
+    """σ² · (JᵀJ)⁻¹ of a scan term with one residual per point (the grid's or the lines'): large
+    along directions the scan cannot pin (a corridor), bounded below by the floors' σ."""
     n = len(residual)
-    floor = np.diag([c.min_sigma_xy ** 2, c.min_sigma_xy ** 2, c.min_sigma_theta ** 2])
+    floor = np.diag([min_sigma_xy ** 2, min_sigma_xy ** 2, min_sigma_theta ** 2])
     if n <= 3:
         return np.diag(_MAX_SIGMA ** 2)
     sigma2 = max(float(residual @ residual) / (n - 3), 1e-6)

@@ -15,6 +15,7 @@ ground); a prior at 1 keeps a start with no evidence where the odometry says.
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -23,9 +24,14 @@ from sojourn.core.params import Settings
 
 
 class OdometryScaleConfig(Settings):
-    estimate: bool = Field(False, description="learn the odometry's distance scale from the matches and scale "
+    estimate: bool = Field(True, description="learn the odometry's distance scale from the matches and scale "
                            "its steps by it (the prior of local SLAM, the factor of an unmatched scan, the live "
                            "pose between scans)")
+    evidence: Literal["line_matches", "all_matches"] = Field(
+        "line_matches", description="which matches teach the scale: only those the lines refined (lines.py: free "
+        "of the grid's lean, which comes short along the travel and would teach a scale too small; a rock field "
+        "seen by a 2D LiDAR gives none, and the scale stays 1), or every match (a rock field, with an "
+        "odometry whose heading is better than the matches: launch/navigate_lidar.yaml)")
     memory: float = Field(30.0, gt=0, description="m driven over which a match's evidence fades to 1/e: slip "
                           "changes with the ground, a calibration error does not")
     prior_sigma: float = Field(0.03, gt=0, description="σ of the scale before any evidence (1 ± this)")

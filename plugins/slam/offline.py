@@ -71,6 +71,7 @@ def run(path: str | Path, outdir: str | Path, config: SlamConfig | None = None, 
                      f"{(last - first) * 1e-9:.0f} s of data")
     if first is None:
         raise ValueError(f"{path}: no scans")
+    slam.finish()
     wall = time.perf_counter() - t0
     grid = write_outputs(slam, outdir, ground_truth(path, truth_key))
     duration = (last - first) * 1e-9

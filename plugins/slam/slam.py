@@ -18,6 +18,8 @@ rover's start coincide, as in the thesis. Poses are (x, y, θ) numpy arrays.
 from __future__ import annotations
 
 import math
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,7 +29,9 @@ from sojourn.core.params import Settings
 
 from sojourn.plugins.slam.grid import GridConfig, ProbabilityGrid
 from sojourn.plugins.slam.loop_closure import Candidate, LoopClosureConfig, Verifier, correction
-from sojourn.plugins.slam.matching import LocalMatchConfig, correlative_search, refine, response_spread, transform
+from sojourn.plugins.slam.lines import refine_to_lines
+from sojourn.plugins.slam.matching import (LocalMatchConfig, correlative_search, point_covariance, refine,
+                                           response_spread, transform)
 from sojourn.plugins.slam.odometry_scale import OdometryScale, OdometryScaleConfig
 from sojourn.plugins.slam.pose_graph import PoseGraph, PoseGraphConfig, between, compose
 from sojourn.plugins.slam.scan import Scan, ScanConfig, spread_subsample, voxel_filter
@@ -88,6 +92,7 @@ class Stats:
     loops_rejected: int = 0
     loops_beyond_drift: int = 0
     odometry_gaps: int = 0
+    line_refinements: int = 0       # matches whose last step the lines made (refine_with: lines)
     odometry_scale: float = 1.0
     extra: dict = field(default_factory=dict)
 
@@ -103,6 +108,8 @@ class Slam2D:
         self.odometry_scale = OdometryScale(c.odometry_scale)
         self._closed_at: dict[int, int] = {}          # submap index → node of its last closure
         self._driven: list[float] = []                # per node: the distance driven to it (local SLAM), m
+        self._searches: deque[tuple[int, Future]] = deque()   # loop-closure searches not folded in yet
+        self._pool: ThreadPoolExecutor | None = None
 
     # -- the algorithm -------------------------------------------------------------------------
     def add_scan(self, stamp: int, scan: Scan, odom: np.ndarray | None) -> AddResult:
@@ -119,8 +126,9 @@ class Slam2D:
         else:
             prior = (compose(self.nodes[-1].local, self.odometry_scale.scaled(delta)) if delta is not None
                      else self.nodes[-1].local)
-        local, cov, score = self._match_locally(hits, prior, gap=bool(self.nodes) and delta is None)
-        if cov is not None and delta is not None and self.nodes:
+        local, cov, score, by_lines = self._match_locally(hits, prior, gap=bool(self.nodes) and delta is None)
+        if cov is not None and delta is not None and self.nodes and (
+                by_lines or c.odometry_scale.evidence == "all_matches"):
             last = self.nodes[-1].local
             self.odometry_scale.observe(delta, between(last, local), _in_frame(cov, last[2])[:2, :2])
             self.stats.odometry_scale = self.odometry_scale.value
@@ -146,12 +154,14 @@ class Slam2D:
         return (math.hypot(delta[0], delta[1]) >= m.distance or abs(delta[2]) >= m.angle
                 or (stamp - self.nodes[-1].stamp) * 1e-9 >= m.time)
 
-    def _match_locally(self, hits: np.ndarray, prior: np.ndarray, gap: bool) -> tuple[np.ndarray, np.ndarray | None, float]:
-        """The scan's pose in the local frame, the covariance of the match (None: not matched)."""
+    def _match_locally(self, hits: np.ndarray, prior: np.ndarray, gap: bool
+                       ) -> tuple[np.ndarray, np.ndarray | None, float, bool]:
+        """The scan's pose in the local frame, the covariance of the match (None: not matched), its
+        score, and whether the lines made its last step."""
         c = self.config
         submap = self.submaps.matching_submap()
         if submap is None or len(hits) < c.min_local_points:
-            return prior, None, math.nan
+            return prior, None, math.nan, False
         field = submap.field(c.local.blur_sigma)
         start, _ = (correlative_search(field, spread_subsample(hits, c.local.search_points), prior, c.local,
                                        scale=3.0 if gap else 1.0)
@@ -161,12 +171,29 @@ class Slam2D:
         # correlative search). An odometry better than the matches (a gyro's heading) is the pull.
         # In an odometry gap the prior is only the last pose: no pull towards it then.
         pull = prior if c.local.refine_towards == "odometry" and not gap else start
-        pose, cov = refine(field, hits, start, pull, c.local)
+        pose, cov, by_lines = self._refine(submap, hits, start, pull)
         score = field.score(transform(pose, hits))
         if score < c.min_local_score:
-            return prior, None, score
+            return prior, None, score, False
         self.stats.matched += 1
-        return pose, cov, score
+        self.stats.line_refinements += by_lines
+        return pose, cov, score, by_lines
+
+    def _refine(self, submap, hits: np.ndarray, start: np.ndarray, pull: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, bool]:
+        """The match's last step, from ``start``, pulled towards ``pull``: the pose, its covariance,
+        and whether the lines made it."""
+        c = self.config.local
+        pose, cov = refine(submap.field(c.blur_sigma), hits, start, pull, c)
+        if c.refine_with == "lines":
+            # From the grid's optimum (a basin the lines' nearest-point associations lack), the
+            # returns' own lines decide the last centimetres.
+            found = refine_to_lines(submap.line_map(c.lines), hits, pose, pull, c.translation_weight,
+                                    c.rotation_weight)
+            if found is not None:
+                pose, jac, residual = found
+                return pose, point_covariance(jac, residual, c.lines.min_sigma_xy, c.lines.min_sigma_theta), True
+        return pose, cov, False
 
     def _add_node(self, stamp: int, scan: Scan, hits: np.ndarray, local: np.ndarray, cov: np.ndarray | None,
                   odom: np.ndarray | None, delta: np.ndarray | None) -> int:
@@ -180,7 +207,13 @@ class Slam2D:
             i = self.graph.add_node(compose(self.graph.pose(prev), step))
             # A match already weighed the odometry (its prior), so the odometry factor stands in
             # only for scans that could not be matched: adding both would count it twice.
-            if cov is not None:
+            submap = self.submaps.matching_submap()
+            if cov is not None and c.pose_graph.match_factors == "submap":
+                # What the match measured: the scan's pose in the submap, whose frame is its
+                # first node's (so a submap is corrected as the rigid whole it is in assemble()).
+                self.graph.add_between(submap.origin_node, i, between(submap.origin_local, local),
+                                       _in_frame(cov, local[2]))
+            elif cov is not None:
                 self.graph.add_between(prev, i, step, _in_frame(cov, local[2]))
             elif delta is not None:
                 delta = self.odometry_scale.scaled(delta)
@@ -195,10 +228,35 @@ class Slam2D:
         return i
 
     def _close_loops(self, node: int) -> int:
+        """Start the loop-closure search for the new node — on the search thread, unless
+        ``loop_closure.background`` is off — and fold in the searches that are due: those of the
+        node ``latency`` scans back (waiting for them if they are still running). So the scan
+        stream goes on while a search runs, and the result does not depend on how fast the thread
+        was, nor on whether there was one: the same closures enter at the same scan."""
+        lc = self.config.loop_closure
+        job = self._loop_search(node)
+        if job is not None:
+            if lc.background:
+                if self._pool is None:
+                    self._pool = ThreadPoolExecutor(1, thread_name_prefix="loop-closure")
+                self._searches.append((node, self._pool.submit(self._search, *job)))
+            else:
+                done: Future = Future()
+                done.set_result(self._search(*job))
+                self._searches.append((node, done))
+        return self._fold_in(node - lc.latency)
+
+    def finish(self) -> int:
+        """Wait for the loop-closure searches still running and fold them in (at the end of a run,
+        before the trajectory and map are read); the closures added."""
+        return self._fold_in(math.inf)
+
+    def _loop_search(self, node: int) -> tuple[int, list[int], np.ndarray] | None:
+        """What to search for ``node``: the nearest finished submaps (by the estimate now)."""
         lc = self.config.loop_closure
         nd = self.nodes[node]
         if not lc.enabled or node % lc.every or len(nd.loop_points) < lc.min_points:
-            return 0
+            return None
         gap = lc.min_node_gap or self.config.submaps.scans_per_submap
         poses = self.graph.poses()
         near = []
@@ -210,15 +268,28 @@ class Slam2D:
             distance = np.hypot(*(poses[submap.nodes, :2] - poses[node, :2]).T).min()
             if distance <= lc.search_radius:
                 near.append((distance, submap.index))
+        return (node, [index for _, index in sorted(near)[:lc.max_submaps]], poses) if near else None
+
+    def _search(self, node: int, submaps: list[int], poses: np.ndarray) -> list[Candidate | str]:
+        """The matches of one node against its submaps (on the search thread: it reads only what
+        no longer changes — finished submaps, the node's scan, a copy of the poses)."""
+        return [self._match_submap(node, self.submaps.all[index], poses) for index in submaps]
+
+    def _fold_in(self, due: float) -> int:
+        """The searches of nodes up to ``due``: checked, added to the graph, solved."""
         accepted = []
-        for _, index in sorted(near)[:lc.max_submaps]:
-            candidate = self._match_submap(node, self.submaps.all[index], poses)
-            if candidate is not None and not self.verifier.within_drift(
-                    candidate, self._driven[node] - self._driven[candidate.submap_node]):
-                self.stats.loops_beyond_drift += 1
-                candidate = None
-            if candidate is not None:
-                accepted += self.verifier.offer(candidate)
+        while self._searches and self._searches[0][0] <= due:
+            node, future = self._searches.popleft()
+            for outcome in future.result():
+                self.stats.loop_searches += 1
+                if outcome == "ambiguous":
+                    self.stats.loops_ambiguous += 1
+                if not isinstance(outcome, Candidate):
+                    continue
+                if not self.verifier.within_drift(outcome, self._driven[node] - self._driven[outcome.submap_node]):
+                    self.stats.loops_beyond_drift += 1
+                    continue
+                accepted += self.verifier.offer(outcome)
                 self._closed_at.update({c.submap: node for c in accepted})
         for c in accepted:
             self.graph.add_loop(c.submap_node, c.node, c.relative, c.covariance)
@@ -228,26 +299,25 @@ class Slam2D:
         self.stats.loop_closures += len(accepted)
         return len(accepted)
 
-    def _match_submap(self, node: int, submap, poses: np.ndarray) -> Candidate | None:
+    def _match_submap(self, node: int, submap, poses: np.ndarray) -> Candidate | str:
         """Branch and bound over the window around the scan's estimate in the submap, then
-        refinement: a candidate closure, or None if nothing scores above the threshold."""
+        refinement: a candidate closure, or why not ("none": nothing scores above the threshold;
+        "ambiguous": the score stays near its peak over too wide a spread)."""
         c, lc = self.config, self.config.loop_closure
         here, origin = poses[node], poses[submap.origin_node]
         # The submap's grid is in the local frame: the scan's estimated pose in that frame.
         guess = compose(submap.origin_local, between(origin, here))
-        self.stats.loop_searches += 1
         bnb = submap.branch_and_bound(c.local.blur_sigma, lc.depth,
                                       int(math.ceil(lc.linear_window / c.submaps.grid.resolution)))
         found = bnb.search(self.nodes[node].loop_points, guess, lc.linear_window, lc.angular_window, lc.threshold)
         if found is None:
-            return None
+            return "none"
         coarse, score = found
         if response_spread(submap.field(c.local.blur_sigma), self.nodes[node].loop_points, coarse,
                            lc.spread_radius) > lc.max_spread:
-            self.stats.loops_ambiguous += 1
-            return None
+            return "ambiguous"
         hits = voxel_filter(self.nodes[node].scan.hits, c.scan.voxel_size)
-        pose, cov = refine(submap.field(c.local.blur_sigma), hits, coarse, coarse, c.local)
+        pose, cov, _ = self._refine(submap, hits, coarse, coarse)
         relative = between(submap.origin_local, pose)           # node in the submap's first node
         cov = cov + np.diag([lc.extra_sigma_xy ** 2, lc.extra_sigma_xy ** 2, lc.extra_sigma_theta ** 2])
         return Candidate(submap.index, submap.origin_node, node, relative, _in_frame(cov, pose[2]), score,

@@ -19,6 +19,7 @@ from pydantic import Field
 from sojourn.core.params import Settings
 
 from sojourn.plugins.slam.grid import GridConfig, ProbabilityGrid
+from sojourn.plugins.slam.lines import LineMap, LineMatchConfig, submap_points
 from sojourn.plugins.slam.matching import BranchAndBound, MatchField, transform
 
 
@@ -39,13 +40,23 @@ class Submap:
     _field: MatchField | None = None
     _field_blur: float = -1.0
     _bnb: BranchAndBound | None = None
+    _returns: list[np.ndarray] = field(default_factory=list)
+    _lines: LineMap | None = None
 
     def insert(self, node: int, local_pose: np.ndarray, hits: np.ndarray, misses: np.ndarray,
                origin: np.ndarray) -> None:
         self.grid.insert(transform(local_pose, origin[None])[0], transform(local_pose, hits),
                          transform(local_pose, misses))
+        self._returns.append(transform(local_pose, hits))
         self.nodes.append(node)
-        self._field = None
+        self._field = self._lines = None
+
+    def line_map(self, config: LineMatchConfig) -> LineMap:
+        """The submap's returns with their lines, for point-to-line refinement (lines.py)."""
+        if self._lines is None or self._lines.config != config:
+            returns = np.vstack(self._returns) if self._returns else np.zeros((0, 2))
+            self._lines = LineMap(submap_points(returns, config.voxel), config)
+        return self._lines
 
     def field(self, blur_sigma: float) -> MatchField:
         if self._field is None or self._field_blur != blur_sigma:

@@ -1,0 +1,10 @@
+# SLAM settings for buildings (walls, corridors, doorways): `sojourn slam run LOG --config
+# plugins/slam/indoor.yaml`, or under a slam plugin's `slam:` param in a launch file.
+#
+# Each match's last step is made against the lines through the submap's own returns instead of
+# the blurred grid, whose ridge leans towards a wall's observed side (plugins/slam/lines.py). The
+# odometry's distance scale is then learnt from those matches (odometry_scale's default evidence).
+# On the office loop of bench/slam_bending.py (0.3°/m heading drift, 3 % long odometry, 5 seeds):
+# start-frame error 0.155 → 0.035 m, walls' largest deviation from a line over 30 m 0.030 → 0.017 m.
+local:
+  refine_with: lines
