@@ -1,6 +1,6 @@
 """How fast the SLAM runs offline, against the duration of the data it eats (real-time factor).
 
-    python bench/slam.py [RECORDING.mcap ...] [--indoor-scans 13631]
+    python bench/slam.py [RECORDING.mcap ...] [--indoor-scans 13631] [--indoor-hz 5] [--config YAML] [--set K=V]
 
 Rows:
 - each recording given (default: runs/demo/figure8.mcap if present): its LiDAR scans with its
@@ -31,12 +31,12 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
-from sojourn.plugins.slam.slam import Slam2D, SlamConfig  # noqa: E402
+from sojourn.plugins.slam.slam import Slam2D, SlamConfig, for_files  # noqa: E402
 from sojourn.plugins.slam.sources import carmen_scans, mcap_scans  # noqa: E402
 
 
 def run(records, config: SlamConfig) -> tuple[float, float, Slam2D]:
-    slam = Slam2D(config)
+    slam = Slam2D(for_files(config))
     t = time.perf_counter()
     for r in records:
         slam.add_scan(r.stamp, r.scan, r.odom)
@@ -45,13 +45,13 @@ def run(records, config: SlamConfig) -> tuple[float, float, Slam2D]:
     return (records[-1].stamp - records[0].stamp) * 1e-9, wall, slam
 
 
-def indoor_log(path: Path, scans: int) -> None:
-    """A long CARMEN log around the corridor world: laps until ``scans`` scans at 5 Hz, 0.3 m/s."""
+def indoor_log(path: Path, scans: int, hz: float = 5.0) -> None:
+    """A long CARMEN log around the corridor world: laps until ``scans`` scans at ``hz``, 0.3 m/s."""
     from planar_world import World, compose, drifting_odometry, loop_path
 
     world, rng = World(0), np.random.default_rng(0)
     lap = 41.4                                        # m around the corridor's centre line
-    laps = scans / 5.0 * 0.3 / lap
+    laps = scans / hz * 0.3 / lap
     truth = loop_path(scans, laps=laps)
     odom = drifting_odometry(truth, 0.01, 1.02)
     beams = np.deg2rad(np.arange(180) - 90.0)
@@ -61,7 +61,7 @@ def indoor_log(path: Path, scans: int) -> None:
             ranges = world.cast(sensor[:2], beams + sensor[2], 30.0)
             ranges = np.where(np.isfinite(ranges), ranges + rng.normal(0, 0.02, ranges.shape), 81.9)
             laser = compose(o, np.array([0.1, 0.0, 0.0]))
-            stamp = 0.2 * i
+            stamp = i / hz
             f.write(f"FLASER 180 {' '.join(f'{r:.2f}' for r in ranges)} {laser[0]:.4f} {laser[1]:.4f} "
                     f"{laser[2]:.5f} {o[0]:.4f} {o[1]:.4f} {o[2]:.5f} {stamp:.3f} bench {stamp:.3f}\n")
 
@@ -70,10 +70,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("recordings", nargs="*", type=Path)
     ap.add_argument("--indoor-scans", type=int, default=13631, help="scans in the indoor-scale log (0: skip)")
+    ap.add_argument("--indoor-hz", type=float, default=5.0, help="its scan rate (the Intel log's 5; 10 for a "
+                    "10 Hz scanner: twice the scans over the same drive)")
+    ap.add_argument("--config", metavar="YAML", help="SLAM settings for both (e.g. plugins/slam/indoor.yaml for the log)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a SLAM setting for both")
     a = ap.parse_args()
     cv2.setNumThreads(1)
     recordings = a.recordings or [p for p in [ROOT / "runs/demo/figure8.mcap"] if p.exists()]
-    config = SlamConfig()
+    from sojourn.plugins.slam.cli import load_config
+    config = load_config(a.config, a.set)
     rows = []
     for rec in recordings:
         t = time.perf_counter()
@@ -84,8 +89,8 @@ def main() -> int:
     if a.indoor_scans:
         with tempfile.TemporaryDirectory() as tmp:
             log = Path(tmp) / "indoor.clf"
-            indoor_log(log, a.indoor_scans)
-            indoor = SlamConfig.model_validate({"scan": {"max_range": 30.0}})
+            indoor_log(log, a.indoor_scans, a.indoor_hz)
+            indoor = load_config(a.config, ["scan.max_range=30", *a.set])
             t = time.perf_counter()
             records = list(carmen_scans(log, indoor.scan))
             read = time.perf_counter() - t

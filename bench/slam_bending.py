@@ -5,6 +5,7 @@ loop with an odometry whose heading drifts ``--bias`` degrees per metre and whos
 
     .venv/bin/python bench/slam_bending.py                       # 5 seeds, 0.3°/m, +3 %
     .venv/bin/python bench/slam_bending.py --seeds 3 --set local.rotation_weight=0
+    .venv/bin/python bench/slam_bending.py --config plugins/slam/indoor.yaml     # the building settings
 
 Per seed: loop closures; the trajectory's error against the truth in the start frame (the map's
 origin is the first scan's pose, which is the truth's start here), mean and max, and after an SE(2)
@@ -31,11 +32,13 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--bias", type=float, default=0.3, help="odometry heading drift, degrees per m")
     ap.add_argument("--scale", type=float, default=1.03, help="odometry distance scale")
+    ap.add_argument("--config", metavar="YAML", help="SLAM settings file (e.g. plugins/slam/indoor.yaml)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a SLAM setting")
     a = ap.parse_args()
     from sojourn.plugins.slam.cli import load_config
-    config = load_config(None, a.set)
-    print(f"office loop 102 m, odometry {a.bias}°/m heading drift, scale {a.scale}; settings {a.set or 'defaults'}")
+    config = load_config(a.config, a.set)
+    settings = ([a.config] if a.config else []) + a.set
+    print(f"office loop 102 m, odometry {a.bias}°/m heading drift, scale {a.scale}; settings {settings or 'defaults'}")
     print(f"{'seed':>4} {'loops':>6} {'nodes':>6} {'start-frame mean':>17} {'max':>7} {'SE(2)-fit mean':>15} "
           f"{'wall dev':>9} {'heading end':>12} {'time s':>7}")
     rows = [office_slam(config, seed, a.bias, a.scale) for seed in range(a.seeds)]

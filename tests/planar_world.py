@@ -147,12 +147,12 @@ def office_slam(config, seed: int, bias_deg_per_m: float, scale: float, max_rang
 
     from sojourn.plugins.evaluator.metrics import align_se2
     from sojourn.plugins.slam.scan import Scan
-    from sojourn.plugins.slam.slam import Slam2D
+    from sojourn.plugins.slam.slam import Slam2D, for_files
 
     world, path, truth, building = office_loop(seed)
     rng = np.random.default_rng(seed)
     odom = drifting_odometry(truth, math.radians(bias_deg_per_m), scale)
-    slam = Slam2D(config)
+    slam = Slam2D(for_files(config))
     mount = np.array([0.2, 0.0, 0.0])
     t = time.perf_counter()
     for i, (p, o) in enumerate(zip(path, odom)):

@@ -177,15 +177,22 @@ def write_carmen(path, n: int = 520, seed: int = 1, bad_line: bool = False) -> n
     return truth
 
 
-def test_slam_run_on_a_carmen_log_writes_trajectory_and_map(tmp_path):
+@pytest.mark.parametrize("settings", [[], ["--config", "plugins/slam/indoor.yaml"]])
+def test_slam_run_on_a_carmen_log_writes_trajectory_and_map(tmp_path, settings):
+    from pathlib import Path
+
     log = tmp_path / "corridor.clf"
     truth = write_carmen(log)
     out = tmp_path / "out"
-    r = sojourn("slam", "run", str(log), "-o", str(out), timeout=120)
+    r = sojourn("slam", "run", str(log), "-o", str(out), *settings, timeout=120, cwd=Path(__file__).parents[1])
     assert r.returncode == 0, r.stdout
     assert "loop closures" in r.stdout
     summary = yaml.safe_load((out / "summary.yaml").read_text())
     assert summary["scans_in"] == len(truth) and summary["loop_closures"] >= 1
+    # The building settings: this log's returns scatter 3 cm about the walls, more than a line
+    # neighbourhood's spread allows (lines.max_flatness), so the grid keeps the matches (relaxed to
+    # 0.6, the lines took 181 of 259 here and the error went 0.025 → 0.041 m).
+    assert 0 <= summary["line_refinements"] < 0.1 * summary["matched"], summary
     rows = np.loadtxt(out / "trajectory.tum")
     assert rows.shape == (summary["scans_added"], 8)
     stamps = np.rint((rows[:, 0] - 1000.0) / 0.1).astype(int)
@@ -651,3 +658,37 @@ def test_loop_closure_searches_run_beside_the_scans_and_change_nothing_but_when_
     assert SlowSearches.searches_on and all(name.startswith("loop-closure") for name in SlowSearches.searches_on)
     assert len(took) > 5 and np.median(took) < 0.15, took       # the scan did not wait for its 0.3 s search
     assert np.array_equal(slow.trajectory()[1], on.trajectory()[1])
+
+
+def test_branch_and_bound_finds_the_best_pose_an_exhaustive_search_finds():
+    # Loop closure's search is exact for its score: the same best as scoring every angle and cell
+    # of the window, from a guess 0.2 m and 2° off the truth (and nothing above a score none reach).
+    from sojourn.plugins.slam.matching import BranchAndBound, transform
+    from sojourn.plugins.slam.scan import spread_subsample
+
+    submap, hits, true = _truth_submap_and_next_scan(600, 20)
+    field = submap.field(1.0)
+    points = spread_subsample(hits, 200)
+    guess = true + np.array([0.2, -0.15, math.radians(2.0)])
+    window, turn = 0.35, math.radians(4.0)
+    bnb = BranchAndBound(field, depth=4, window_cells=int(math.ceil(window / field.res)))
+    found = bnb.search(points, guess, window, turn, 0.0)
+    assert found is not None
+    pose, score = found
+    assert np.hypot(*(pose[:2] - true[:2])) < 0.08 and abs(pose[2] - true[2]) < math.radians(0.5), (pose, true)
+
+    # Every pose of the window, scored as the search scores it: the cell each point falls in.
+    w = int(math.ceil(window / field.res))
+    reach = float(np.hypot(points[:, 0], points[:, 1]).max())
+    step = math.acos(1 - field.res ** 2 / (2 * reach ** 2))
+    n_ang = int(math.ceil(turn / step))
+    base = bnb.levels[0].reshape(bnb.shape)
+    best = -1.0
+    for a in guess[2] + np.arange(-n_ang, n_ang + 1) * step:
+        xy = transform(np.array([guess[0], guess[1], a]), points)
+        rc = np.floor((xy[:, ::-1] - bnb.origin[::-1]) / field.res).astype(int)
+        for dr in range(-w, w + 1):
+            for dc in range(-w, w + 1):
+                best = max(best, base[rc[:, 0] + dr, rc[:, 1] + dc].sum() / (255.0 * len(points)))
+    assert score == pytest.approx(best, abs=1e-12), (score, best)
+    assert bnb.search(points, guess, window, turn, best + 1e-9) is None

@@ -24,7 +24,7 @@ import numpy as np
 from sojourn.plugins.evaluator.metrics import Report, evaluate
 from sojourn.plugins.evaluator.trajectory import Trajectory
 from sojourn.plugins.slam.scan import Scan
-from sojourn.plugins.slam.slam import Slam2D, SlamConfig
+from sojourn.plugins.slam.slam import Slam2D, SlamConfig, for_files
 from sojourn.plugins.slam.sources import PoseTrack
 
 #: The thesis's Table 7.10 (mean and σ of ‖P_err‖, m), for the rows we reproduce.
@@ -219,7 +219,7 @@ def _grey(img) -> np.ndarray:
 def slam_on(streams: Streams, scan: str, odom: str, config: SlamConfig) -> tuple[Trajectory, dict]:
     """The SLAM on one scan stream with one odometry (scans before the odometry starts skipped)."""
     track = streams.odometry[odom]
-    slam = Slam2D(config)
+    slam = Slam2D(for_files(config))
     t = time.perf_counter()
     for stamp, s in streams.scans[scan]:
         pose = track.at(stamp)

@@ -19,7 +19,7 @@ def register(sub) -> None:
                    "also /tf, read for odom → base_link")
     r.add_argument("--truth", metavar="KEY", help="ground-truth Odometry topic drawn on map.png "
                    "(default: */ground_truth if recorded)")
-    r.add_argument("--config", metavar="YAML", help="SLAM settings file (the `slam` params of the plugin)")
+    r.add_argument("--config", metavar="YAML", help="SLAM settings file (the `slam` params of the plugin); for a building: plugins/slam/indoor.yaml")
     r.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                    help="override one setting, e.g. loop_closure.threshold=0.6 (repeatable)")
     r.set_defaults(func=cmd_slam_run)

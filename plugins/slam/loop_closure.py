@@ -31,9 +31,10 @@ class LoopClosureConfig(Settings):
                           "SLAM holds better than closures among few features would (launch/navigate.yaml: the "
                           "gyro's heading with the visual odometry's distance, 0.1 m at the goals without "
                           "closures against 0.4 m with them in nav_moderate, docs/navigation.md)")
-    background: bool = Field(True, description="search on a thread of its own, so a scan is not held up by "
-                             "the searches (live, the scan stream goes on; offline, the search of one scan runs "
-                             "while the next scans are matched)")
+    background: bool = Field(True, description="search on a thread of its own, so a live scan's pose goes out "
+                             "before its search ends and the next scan is matched while it runs. Runs over files "
+                             "(slam.for_files) keep the search in line unless this is set: nothing waits there, "
+                             "and the thread's switching costs more than it overlaps on two cores")
     latency: int = Field(1, ge=0, description="a search's closures enter the graph this many added scans after "
                          "its scan (waiting for it if it is still running): the time the search has while the scans "
                          "go on, a bound on how late a closure comes, and the same scan on any machine, with the "

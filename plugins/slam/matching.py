@@ -24,6 +24,7 @@ from typing import Literal
 
 import cv2
 import numpy as np
+from numba import njit
 from pydantic import Field
 
 from sojourn.core.params import Settings
@@ -283,7 +284,7 @@ class BranchAndBound:
             pad = np.pad(prev, ((0, k), (0, k)), constant_values=self.floor)
             m = np.maximum(pad[:-k, :], pad[k:, :])
             levels.append(np.maximum(m[:, :-k], m[:, k:]))
-        self.levels = [lvl.ravel() for lvl in levels]
+        self.levels = np.stack([lvl.ravel() for lvl in levels])
 
     def search(self, points: np.ndarray, center: np.ndarray, linear_window: float, angular_window: float,
                min_score: float) -> tuple[np.ndarray, float] | None:
@@ -296,55 +297,99 @@ class BranchAndBound:
         step = math.acos(max(-1.0, 1 - (f.res ** 2) / (2 * max(reach, f.res) ** 2)))
         n_ang = int(math.ceil(angular_window / step))
         angles = center[2] + np.arange(-n_ang, n_ang + 1) * step
-        self.n = len(points)
-        self.scans = [self._scan(transform(np.array([center[0], center[1], a]), points)) for a in angles]
-        top = self.depth - 1
-        offs = np.arange(-w_cells, w_cells + 1, 1 << top)
-        dr, dc = (g.ravel() for g in np.meshgrid(offs, offs, indexing="ij"))
-        tops = np.stack([self._bounds(top, a, dr, dc) for a in range(len(angles))])      # angle × block
-        self.best, self.best_score = None, min_score
-        for flat in np.argsort(-tops, axis=None, kind="stable"):   # best-first over all angles
-            a, i = divmod(int(flat), len(dr))
-            if tops[a, i] <= self.best_score:
-                break
-            self._descend(top, a, dr[i:i + 1], dc[i:i + 1], tops[a, i:i + 1], w_cells)
-        if self.best is None:
+        # Compiled without the GIL: a search on the loop-closure thread runs beside the scans.
+        a, dr, dc, score = _branch_and_bound(
+            self.levels, self.shape[1], self.shape[0], float(self.origin[0]), float(self.origin[1]), f.res,
+            self.margin, np.ascontiguousarray(points, dtype=np.float64), float(center[0]), float(center[1]),
+            angles, w_cells, self.depth, self.floor, float(min_score))
+        if a < 0:
             return None
-        a, dr, dc = self.best
         # An optimum on the window's edge is no optimum: the score still rises outside, where
         # nothing was searched (typically a corridor the scan slides along).
         if max(abs(dr), abs(dc)) >= w_cells or a in (0, len(angles) - 1):
             return None
         pose = np.array([center[0] + dc * f.res, center[1] + dr * f.res, angles[a]])
-        return pose, self.best_score
+        return pose, score
 
-    def _scan(self, xy: np.ndarray) -> tuple[np.ndarray, int]:
-        """Flat cell indices of the points that can reach the grid, and how many cannot (those
-        read the floor wherever the window shifts them)."""
-        rc = np.floor((xy[:, ::-1] - self.origin[::-1]) / self.field.res).astype(np.int64)
-        h, w = self.shape
-        m = self.margin
-        inside = (rc[:, 0] >= m) & (rc[:, 0] < h - m) & (rc[:, 1] >= m) & (rc[:, 1] < w - m)
-        return rc[inside, 0] * w + rc[inside, 1], int((~inside).sum())
 
-    def _bounds(self, level: int, angle: int, dr: np.ndarray, dc: np.ndarray) -> np.ndarray:
-        """Score bound of each translation (dr, dc) (cells) at ``level`` for the scan at ``angle``."""
-        idx, outside = self.scans[angle]
-        shift = dr * self.shape[1] + dc
-        total = self.levels[level][idx[None, :] + shift[:, None]].sum(axis=1, dtype=np.int64)
-        return (total + outside * self.floor) / (255.0 * self.n)
+@njit(cache=True, nogil=True)
+def _branch_and_bound(levels, width, height, origin_x, origin_y, res, margin, points, cx, cy, angles, w_cells,
+                      depth, floor, min_score):
+    """The search of BranchAndBound.search (Hess et al. §V-B, depth-first, best child first):
+    (angle index, dr, dc, score) of the best translation and angle scoring above ``min_score``,
+    angle −1 if none. Level h of ``levels`` (depth × cells, bytes) holds the maximum over 2^h × 2^h
+    blocks; a point whose cell lies within ``margin`` of the border reads the floor wherever the
+    window shifts it."""
+    n_ang, n = len(angles), len(points)
+    idx = np.empty((n_ang, n), np.int64)
+    count = np.zeros(n_ang, np.int64)
+    for a in range(n_ang):
+        c, s = math.cos(angles[a]), math.sin(angles[a])
+        for i in range(n):
+            x = c * points[i, 0] - s * points[i, 1] + cx
+            y = s * points[i, 0] + c * points[i, 1] + cy
+            col = int(math.floor((x - origin_x) / res))
+            row = int(math.floor((y - origin_y) / res))
+            if margin <= row < height - margin and margin <= col < width - margin:
+                idx[a, count[a]] = row * width + col
+                count[a] += 1
+    scale = 255.0 * n
 
-    def _descend(self, level: int, angle: int, dr: np.ndarray, dc: np.ndarray, scores: np.ndarray,
-                 w_cells: int) -> None:
-        for i in np.argsort(-scores, kind="stable"):
-            if scores[i] <= self.best_score:
-                return                      # sorted: nothing after this can win either
+    top = depth - 1
+    offsets = np.arange(-w_cells, w_cells + 1, 1 << top)
+    blocks = len(offsets) * len(offsets)
+    tops = np.empty(n_ang * blocks)
+    for a in range(n_ang):
+        for i in range(len(offsets)):
+            for j in range(len(offsets)):
+                tops[a * blocks + i * len(offsets) + j] = _bound(levels[top], idx[a], count[a], n, offsets[i] * width
+                                                                 + offsets[j], floor, scale)
+    best_a, best_dr, best_dc, best = -1, 0, 0, min_score
+    # A stack of (level, angle, dr, dc, bound); children pushed worst first, so the best is next.
+    stack = np.empty((4 * depth + 4, 4), np.int64)
+    stack_bound = np.empty(4 * depth + 4)
+    child = np.empty((4, 3), np.int64)
+    child_bound = np.empty(4)
+    for flat in np.argsort(-tops, kind="mergesort"):
+        if tops[flat] <= best:
+            break
+        a = flat // blocks
+        rest = flat % blocks
+        stack[0, 0], stack[0, 1] = top, a
+        stack[0, 2], stack[0, 3] = offsets[rest // len(offsets)], offsets[rest % len(offsets)]
+        stack_bound[0] = tops[flat]
+        size = 1
+        while size:
+            size -= 1
+            level, a, dr, dc = stack[size, 0], stack[size, 1], stack[size, 2], stack[size, 3]
+            if stack_bound[size] <= best:
+                continue                 # its later siblings are no better: sorted
             if level == 0:
-                self.best, self.best_score = (angle, int(dr[i]), int(dc[i])), float(scores[i])
+                best_a, best_dr, best_dc, best = a, dr, dc, stack_bound[size]
                 continue
             half = 1 << (level - 1)
-            cr = dr[i] + np.array([0, 0, half, half])
-            cc = dc[i] + np.array([0, half, 0, half])
-            keep = (cr <= w_cells) & (cc <= w_cells)
-            cr, cc = cr[keep], cc[keep]
-            self._descend(level - 1, angle, cr, cc, self._bounds(level - 1, angle, cr, cc), w_cells)
+            k = 0
+            for ddr, ddc in ((0, 0), (0, half), (half, 0), (half, half)):
+                if dr + ddr <= w_cells and dc + ddc <= w_cells:
+                    child[k, 0], child[k, 1], child[k, 2] = level - 1, dr + ddr, dc + ddc
+                    child_bound[k] = _bound(levels[level - 1], idx[a], count[a], n,
+                                            (dr + ddr) * width + dc + ddc, floor, scale)
+                    k += 1
+            order = np.argsort(-child_bound[:k], kind="mergesort")
+            for m in range(k - 1, -1, -1):       # worst first onto the stack
+                q = order[m]
+                stack[size, 0], stack[size, 1] = child[q, 0], a
+                stack[size, 2], stack[size, 3] = child[q, 1], child[q, 2]
+                stack_bound[size] = child_bound[q]
+                size += 1
+    return best_a, best_dr, best_dc, best
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _bound(level, idx, count, n, shift, floor, scale):
+    """The mean over the scan's points of the block maxima they read at ``shift``: a bound of the
+    score of every translation in the block (points off the grid read the floor)."""
+    total = 0
+    for i in range(count):
+        total += level[idx[i] + shift]
+    return (total + (n - count) * floor) / scale

@@ -16,7 +16,7 @@ import yaml
 
 from sojourn.plugins.slam.mapfile import write_map
 from sojourn.plugins.slam.pose_graph import between
-from sojourn.plugins.slam.slam import Slam2D, SlamConfig
+from sojourn.plugins.slam.slam import Slam2D, SlamConfig, for_files
 from sojourn.plugins.slam.sources import PoseTrack, carmen_scans, mcap_scans, mcap_topics, read_odometry
 
 CARMEN_SUFFIXES = (".clf", ".log", ".carmen", ".gfs")
@@ -56,7 +56,7 @@ def run(path: str | Path, outdir: str | Path, config: SlamConfig | None = None, 
     """Run the SLAM over ``path`` and write the outputs; returns the summary."""
     path, outdir = Path(path), Path(outdir)
     config = config or SlamConfig()
-    slam = Slam2D(config)
+    slam = Slam2D(for_files(config))
     t0 = time.perf_counter()
     first = last = None
     slam_s = 0.0

@@ -10,7 +10,6 @@ wrecking the map; a closure that is still far off after solving is also removed 
 from __future__ import annotations
 
 import math
-from typing import Literal
 
 import gtsam
 import numpy as np
@@ -26,10 +25,6 @@ class PoseGraphConfig(Settings):
                                            "fraction of the turn between scans")
     odometry_drift_sigma: float = Field(0.02, gt=0, description="σ of heading per m driven, rad/m")
     odometry_min_sigma: float = Field(0.01, gt=0, description="σ floor of an odometry step in x, y (m) and θ (rad)")
-    match_factors: Literal["consecutive", "submap"] = Field(
-        "consecutive", description="what a matched scan's factor ties it to: the scan before it (the step the "
-        "matches made), or the first node of the submap it was matched against (what the match measured; "
-        "uncertainty then grows per submap, not per scan)")
     loop_loss_scale: float = Field(1.0, gt=0, description="Cauchy loss scale of loop closures, in σ: residuals "
                                    "beyond it pull less and less")
     relinearize_threshold: float = Field(0.01, gt=0, description="iSAM2: relinearise a variable that moved this much")

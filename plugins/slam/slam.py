@@ -3,12 +3,13 @@
 ``Slam2D.add_scan`` is the whole algorithm, top to bottom:
 
     motion filter → local SLAM (the odometry's step, scaled by the distance scale learnt so far, as
-    the prior; correlative search, Gauss–Newton refinement against the older active submap) →
-    the odometry's scale updated from the match (odometry_scale.py, when enabled) → pose-graph
-    node (the matcher's factor; the odometry's for a scan that could not be matched) → submap
-    insertion → loop closure (branch and bound against the nearest
-    finished submaps, checks against ambiguity and disagreement, refinement, robust factor,
-    re-solve, removal of closures that still disagree)
+    the prior; correlative search, Gauss–Newton refinement against the older active submap, and
+    with ``refine_with: lines`` a last point-to-line step against its returns, lines.py) → the
+    odometry's scale updated from the match (odometry_scale.py) → pose-graph node (the matcher's
+    factor; the odometry's for a scan that could not be matched) → submap insertion → loop
+    closure (started on the search thread: branch and bound against the nearest finished
+    submaps, checks against ambiguity, refinement; folded in ``latency`` scans later: checks
+    against disagreement, robust factor, re-solve, removal of closures that still disagree)
 
 Frames: ``local`` is local SLAM's frame, in which the submaps are built; ``map`` is the
 optimised one (global SLAM). Both start at the first scan's odometry pose, so map, odom and the
@@ -207,13 +208,7 @@ class Slam2D:
             i = self.graph.add_node(compose(self.graph.pose(prev), step))
             # A match already weighed the odometry (its prior), so the odometry factor stands in
             # only for scans that could not be matched: adding both would count it twice.
-            submap = self.submaps.matching_submap()
-            if cov is not None and c.pose_graph.match_factors == "submap":
-                # What the match measured: the scan's pose in the submap, whose frame is its
-                # first node's (so a submap is corrected as the rigid whole it is in assemble()).
-                self.graph.add_between(submap.origin_node, i, between(submap.origin_local, local),
-                                       _in_frame(cov, local[2]))
-            elif cov is not None:
+            if cov is not None:
                 self.graph.add_between(prev, i, step, _in_frame(cov, local[2]))
             elif delta is not None:
                 delta = self.odometry_scale.scaled(delta)
@@ -355,6 +350,17 @@ class Slam2D:
         corrections = [compose(poses[s.origin_node], between(s.origin_local, np.zeros(3)))
                        for s in self.submaps.all]
         return assemble(self.submaps.all, corrections, self.config.map).cropped()
+
+
+def for_files(config: SlamConfig) -> SlamConfig:
+    """``config`` for a run over a file (a recording, a log): the loop-closure searches in line
+    with the scans unless the settings say otherwise. The thread keeps a live scan stream from
+    waiting on a search; over a file nothing waits, and on two cores the thread's switching cost
+    20 % (bench/slam.py). The result is the same either way (``latency``)."""
+    lc = config.loop_closure
+    if "background" in lc.model_fields_set:
+        return config
+    return config.model_copy(update={"loop_closure": lc.model_copy(update={"background": False})})
 
 
 def _in_frame(cov: np.ndarray, theta: float) -> np.ndarray:
