@@ -19,8 +19,9 @@ The pose is the minimum of::
 
 over the scan's points pᵢ associated with the nearest submap point within ``max_distance`` whose
 neighbourhood is a line (normal nᵢ, centroid cᵢ), ρ a Huber loss at ``huber`` σ, σ the returns'
-scatter (``point_sigma``), the pull (w_t, w_r, towards the same prior as the grid's refinement) in
-the same units as there. Iterated Gauss–Newton, the associations renewed at each step.
+scatter (``point_sigma``), the pull (w_t, w_r) the grid's refinement's weights towards the same
+prior — against a scan term in σ units, stiffer than the grid's where a wall pins the pose, so the
+same weights pull relatively less here. Iterated Gauss–Newton, the associations renewed at each step.
 """
 
 from __future__ import annotations
