@@ -177,7 +177,7 @@ def write_carmen(path, n: int = 520, seed: int = 1, bad_line: bool = False) -> n
     return truth
 
 
-@pytest.mark.parametrize("settings", [[], ["--config", "plugins/slam/indoor.yaml"]])
+@pytest.mark.parametrize("settings", [[], ["--config", "plugins/slam/indoor.yaml"], ["--config", "indoor"]])
 def test_slam_run_on_a_carmen_log_writes_trajectory_and_map(tmp_path, settings):
     from pathlib import Path
 

@@ -1,5 +1,5 @@
-# SLAM settings for buildings (walls, corridors, doorways): `sojourn slam run LOG --config
-# plugins/slam/indoor.yaml`, or under a slam plugin's `slam:` param in a launch file.
+# SLAM settings for buildings (walls, corridors, doorways): `sojourn slam run LOG --config indoor`
+# (or this file's path), or under a slam plugin's `slam:` param in a launch file.
 #
 # Each match's last step is made against the lines through the submap's own returns instead of
 # the blurred grid, whose ridge leans towards a wall's observed side (plugins/slam/lines.py). The
