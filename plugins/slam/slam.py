@@ -192,8 +192,14 @@ class Slam2D:
             found = refine_to_lines(submap.line_map(c.lines), hits, pose, pull, c.translation_weight,
                                     c.rotation_weight)
             if found is not None:
+                # Where the two disagree (a corner half seen, a wrong association), the line
+                # match is no surer than their difference: its σ is floored by it, so the pose
+                # graph can still undo it.
+                moved = found[0] - pose
+                floor_xy = max(c.lines.min_sigma_xy, math.hypot(moved[0], moved[1]))
+                floor_theta = max(c.lines.min_sigma_theta, abs(math.remainder(moved[2], math.tau)))
                 pose, jac, residual = found
-                return pose, point_covariance(jac, residual, c.lines.min_sigma_xy, c.lines.min_sigma_theta), True
+                return pose, point_covariance(jac, residual, floor_xy, floor_theta), True
         return pose, cov, False
 
     def _add_node(self, stamp: int, scan: Scan, hits: np.ndarray, local: np.ndarray, cov: np.ndarray | None,
