@@ -495,25 +495,14 @@ def test_a_grazing_beam_leaves_the_wall_ahead_of_its_end_occupied():
 
 
 def _match_along_corridor(margin: float, at: int) -> float:
-    """Build a submap from 25 scans at their true poses along office()'s corridor, match the next
-    scan from its true pose with no pull towards it: how far along the corridor the match moves."""
-    from sojourn.plugins.slam.matching import LocalMatchConfig, MatchField, refine, transform
+    """Build a submap from 25 scans at their true poses along office()'s corridor, match the scan
+    after next from its true pose with no pull towards it: how far along the corridor the match moves."""
+    from sojourn.plugins.slam.matching import LocalMatchConfig, refine
 
-    world, path, truth, _ = office_loop(0)
-    rng = np.random.default_rng(at)
-    cfg = SlamConfig()
-    grid = ProbabilityGrid(GridConfig(hit_margin=margin))
-
-    def scan(k):
-        return Scan.from_ranges(scan_at(world, path[k], rng, mount=MOUNT, sigma=0.01), BEAMS, cfg.scan, MOUNT)
-
-    for k in range(at, at + 100, 4):
-        s = scan(k)
-        grid.insert(transform(truth[k], s.origin[None])[0], transform(truth[k], s.hits), transform(truth[k], s.misses))
-    k = at + 104
+    submap, hits, true = _truth_submap_and_next_scan(at, 25, grid=GridConfig(hit_margin=margin), skip=4)
     free = LocalMatchConfig(translation_weight=0, rotation_weight=0)
-    pose, _ = refine(MatchField(grid, 1.0), scan(k).hits, truth[k], truth[k], free)
-    return float(np.dot(pose[:2] - truth[k, :2], [math.cos(truth[k, 2]), math.sin(truth[k, 2])]))
+    pose, _ = refine(submap.field(1.0), hits, true, true, free)
+    return float(np.dot(pose[:2] - true[:2], [math.cos(true[2]), math.sin(true[2])]))
 
 
 def test_matches_along_a_corridor_are_pulled_less_short_with_the_hit_margin():
@@ -551,9 +540,10 @@ def test_a_biased_odometry_round_an_office_loop_keeps_the_walls_straight():
     assert row["mean"] < 0.08 and row["aligned"] < 0.05, row
 
 
-def _truth_submap_and_next_scan(at: int, scans: int, every: int = 4):
-    """``scans`` scans along office()'s corridor inserted into one submap at their true poses (a
-    scan every ``every`` poses from pose ``at``), and the next scan with its true pose."""
+def _truth_submap_and_next_scan(at: int, scans: int, every: int = 4, grid: GridConfig | None = None, skip: int = 0):
+    """``scans`` scans along office()'s corridor inserted into one submap (``grid``) at their true
+    poses (a scan every ``every`` poses from pose ``at``), and the next scan (``skip`` poses
+    further) with its true pose."""
     from sojourn.plugins.slam.submaps import Submap
 
     world, path, truth, _ = office_loop(0)
@@ -563,11 +553,11 @@ def _truth_submap_and_next_scan(at: int, scans: int, every: int = 4):
     def scan(k):
         return Scan.from_ranges(scan_at(world, path[k], rng, mount=MOUNT, sigma=0.01), BEAMS, cfg.scan, MOUNT)
 
-    submap = Submap(0, 0, truth[at], ProbabilityGrid(GridConfig()))
+    submap = Submap(0, 0, truth[at], ProbabilityGrid(grid or GridConfig()))
     for n, k in enumerate(range(at, at + scans * every, every)):
         s = scan(k)
         submap.insert(n, truth[k], s.hits, s.misses, s.origin)
-    k = at + scans * every
+    k = at + scans * every + skip
     return submap, scan(k).hits, truth[k]
 
 

@@ -19,8 +19,8 @@ def register(sub) -> None:
                    "also /tf, read for odom → base_link")
     r.add_argument("--truth", metavar="KEY", help="ground-truth Odometry topic drawn on map.png "
                    "(default: */ground_truth if recorded)")
-    r.add_argument("--config", metavar="YAML", help="SLAM settings file (the `slam` params of the plugin), or a shipped preset by name: `indoor` "
-                   "(plugins/slam/indoor.yaml, for buildings)")
+    r.add_argument("--config", metavar="YAML", help="SLAM settings file (the `slam` params of the plugin), or a "
+                   "shipped preset by name: `indoor` (plugins/slam/indoor.yaml, for buildings)")
     r.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                    help="override one setting, e.g. loop_closure.threshold=0.6 (repeatable)")
     r.set_defaults(func=cmd_slam_run)
@@ -47,9 +47,9 @@ def load_config(config_file: str | None, overrides: list[str]):
 
     positions = Positions()
     data: dict = {}
-    preset = Path(__file__).parent / f"{config_file}.yaml"
-    if config_file and not Path(config_file).exists() and "/" not in config_file and preset.exists():
-        config_file = str(preset)               # a shipped preset by name: `--config indoor`
+    if config_file and "/" not in config_file and not Path(config_file).exists():
+        preset = Path(__file__).parent / f"{config_file}.yaml"      # a shipped preset by name: `--config indoor`
+        config_file = str(preset) if preset.exists() else config_file
     if config_file:
         data, locs = load_yaml(Path(config_file), "SLAM settings")
         positions.add(Path(config_file), locs)

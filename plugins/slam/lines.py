@@ -67,7 +67,6 @@ class LineMap:
 
     def __init__(self, points: np.ndarray, config: LineMatchConfig):
         self.config = c = config
-        self.points = points
         self.usable = np.zeros(len(points), bool)
         self.normal = np.zeros((len(points), 2))
         self.centre = points.copy()

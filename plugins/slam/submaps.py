@@ -45,9 +45,9 @@ class Submap:
 
     def insert(self, node: int, local_pose: np.ndarray, hits: np.ndarray, misses: np.ndarray,
                origin: np.ndarray) -> None:
-        self.grid.insert(transform(local_pose, origin[None])[0], transform(local_pose, hits),
-                         transform(local_pose, misses))
-        self._returns.append(transform(local_pose, hits))
+        returns = transform(local_pose, hits)
+        self.grid.insert(transform(local_pose, origin[None])[0], returns, transform(local_pose, misses))
+        self._returns.append(returns)
         self.nodes.append(node)
         self._field = self._lines = None
 
