@@ -52,7 +52,11 @@ plugins:
     plugin: slam
     # map → odom goes to the wheels' odom on TF (REP-105), the parent of base_link there. As in
     # navigate_lidar.yaml each match is refined towards the prior, holding its heading hard and, with
-    # the visual odometry's distance in it, the distance firmly too; no scale to learn. No loop
+    # the visual odometry's distance in it, the distance as hard (translation_weight 100): the prior
+    # alone came closer to the truth at the goals than the SLAM at 20 did (offline on the 2026-12-21
+    # bench recordings: 0.155 / 0.087 / 0.139 m against 0.168 / 0.102 / 0.174 m; at 50–300 0.142–0.144
+    # / 0.093 / 0.149–0.150, a plateau; docs/navigation.md), as a 2D scan's rocks, cut at other heights
+    # as the ground tilts, move a match by decimetres; no scale to learn. No loop
     # closures: with this prior (0.03–0.23 m off at nav_moderate's goals) the closures a 2D LiDAR
     # finds among low rocks bent the estimate (offline on the same recording: 0.405 m mean at the
     # goals with them, 0.108 m without; docs/navigation.md).
@@ -61,7 +65,7 @@ plugins:
       odom_frame: fused_odom
       tf_odom_frame: odom
       save_to: "${maps}"
-      slam: {local: {refine_towards: odometry, rotation_weight: 200, translation_weight: 20,
+      slam: {local: {refine_towards: odometry, rotation_weight: 200, translation_weight: 100,
                      prior_distance_weight: 1.0},
              loop_closure: {enabled: false},
              submaps: {grid: {hit_margin: 0.2}}}
