@@ -336,6 +336,40 @@ def test_a_match_that_trades_heading_for_position_gets_a_well_conditioned_covari
     assert isinstance(gtsam.noiseModel.Gaussian.Covariance(cov), gtsam.noiseModel.Gaussian)
 
 
+def test_the_closures_errors_read_at_once_are_gtsams_and_a_wrong_one_is_removed():
+    """The loop closures' whitened errors computed together from the poses equal gtsam's factor by
+    factor, at turns on both sides of ±π; and a closure that contradicts the rest is removed by the
+    check after solving, the good ones kept."""
+    from sojourn.plugins.slam.pose_graph import PoseGraph, PoseGraphConfig
+
+    rng = np.random.default_rng(5)
+    truth = [np.zeros(3)]
+    for _ in range(30):
+        truth.append(compose(truth[-1], np.array([0.5, 0.0, 0.4])))     # a circle: headings wrap past ±π
+    graph = PoseGraph(PoseGraphConfig())
+    for i, t in enumerate(truth):
+        graph.add_node(t + rng.normal(0, 0.02, 3))
+        if i:
+            graph.add_between(i - 1, i, between(truth[i - 1], truth[i]) + rng.normal(0, 0.01, 3),
+                              np.diag([0.02, 0.02, 0.01]) ** 2)
+    cov = np.array([[4e-4, 1e-4, 1e-5], [1e-4, 9e-4, 2e-5], [1e-5, 2e-5, 1e-4]])
+    pairs = [(0, 15), (3, 20), (5, 28), (10, 30)]
+    for a, b in pairs:
+        graph.add_loop(a, b, between(truth[a], truth[b]) + rng.normal(0, 0.01, 3), cov)
+    graph.add_loop(2, 25, between(truth[2], truth[25]) + np.array([1.5, -1.0, 0.6]), cov)   # wrong
+    graph.update(extra_iterations=3)
+    errors = graph.loop_errors()
+    assert np.allclose(errors, [graph.loop_error(k) for k in range(len(graph.loops))], rtol=1e-9, atol=1e-9)
+    assert errors[-1] > 5 * errors[:-1].max()
+    assert np.allclose(graph.loop_errors(2), errors[:2])
+
+    slam = Slam2D(SlamConfig())
+    slam.graph = graph
+    slam._solve_loops()
+    assert slam.stats.loops_rejected == 1 and [(a, b) for a, b, _ in graph.loops] == pairs
+    assert np.allclose(graph.loop_errors(), [graph.loop_error(k) for k in range(4)], rtol=1e-9, atol=1e-9)
+
+
 def test_the_odometry_scale_is_learnt_from_the_matches():
     """Wheels 5 % long among round pillars (no corridor to slide along): with the estimate on, the
     scale the matches say converges on 1/1.05 and the odometry's steps are shortened by it; off,

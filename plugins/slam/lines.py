@@ -63,26 +63,38 @@ class LineMatchConfig(Settings):
 
 
 class LineMap:
-    """A submap's returns (local frame), each with the line through its neighbours, for lookups."""
+    """A submap's returns (local frame), each with the line through its neighbours, for lookups.
+
+    A line is fitted only when a scan point first meets its submap point: a scan meets a few hundred
+    of a submap's thousands, and the submap changes with every scan inserted, so fitting them all
+    at each rebuild was most of a line match's time (bench/slam.py, indoor.yaml)."""
 
     def __init__(self, points: np.ndarray, config: LineMatchConfig):
-        self.config = c = config
+        self.config = config
+        self.points = points
         self.usable = np.zeros(len(points), bool)
         self.normal = np.zeros((len(points), 2))
         self.centre = points.copy()
-        if len(points) < c.neighbours:
-            self.tree = None
+        self._fitted = np.zeros(len(points), bool)
+        self.tree = cKDTree(points) if len(points) >= config.neighbours else None
+
+    def _fit(self, idx: np.ndarray) -> None:
+        """The lines through the neighbours of the submap points ``idx`` not fitted yet."""
+        idx = np.unique(idx[~self._fitted[idx]])
+        if len(idx) == 0:
             return
-        self.tree = cKDTree(points)
-        d, idx = self.tree.query(points, k=c.neighbours, distance_upper_bound=c.neighbourhood)
+        c = self.config
+        d, near_idx = self.tree.query(self.points[idx], k=c.neighbours, distance_upper_bound=c.neighbourhood)
         full = np.isfinite(d).all(axis=1)
-        near = points[np.where(full[:, None], idx, 0)]
-        self.centre = near.mean(axis=1)
-        spread = near - self.centre[:, None]
+        near = self.points[np.where(full[:, None], near_idx, 0)]
+        centre = near.mean(axis=1)
+        spread = near - centre[:, None]
         cov = np.einsum("nki,nkj->nij", spread, spread) / c.neighbours
         w, v = np.linalg.eigh(cov)                    # ascending: v[..., 0] is across the line
-        self.normal = v[:, :, 0]
-        self.usable = full & (w[:, 0] <= c.max_flatness ** 2 * np.maximum(w[:, 1], 1e-12))
+        self.centre[idx] = centre
+        self.normal[idx] = v[:, :, 0]
+        self.usable[idx] = full & (w[:, 0] <= c.max_flatness ** 2 * np.maximum(w[:, 1], 1e-12))
+        self._fitted[idx] = True
 
     def associate(self, world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """For scan points in the submap's frame: the mask of those matched, and their lines' index."""
@@ -90,18 +102,20 @@ class LineMap:
             return np.zeros(len(world), bool), np.zeros(0, np.int64)
         d, j = self.tree.query(world, k=1, distance_upper_bound=self.config.max_distance)
         matched = np.isfinite(d)
+        self._fit(j[matched])
         matched[matched] &= self.usable[j[matched]]
         return matched, j[matched]
 
 
 def submap_points(points: np.ndarray, voxel: float) -> np.ndarray:
-    """One point per ``voxel`` cell: the mean of the returns that fell in it."""
+    """One point per ``voxel`` cell: the mean of the returns that fell in it (cells in x, then y order)."""
     if len(points) == 0:
         return points.reshape(0, 2)
-    keys = np.floor(points / voxel).astype(np.int64)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    sums = np.zeros((len(counts), 2))
-    np.add.at(sums, inverse.ravel(), points)
+    cell = np.floor(points / voxel).astype(np.int64)
+    cell -= cell.min(axis=0)
+    keys = cell[:, 0] * (int(cell[:, 1].max()) + 1) + cell[:, 1]
+    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    sums = np.column_stack([np.bincount(inverse, points[:, 0]), np.bincount(inverse, points[:, 1])])
     return sums / counts[:, None]
 
 

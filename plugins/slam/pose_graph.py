@@ -57,6 +57,8 @@ class PoseGraph:
         self.estimate = gtsam.Values()
         self.size = 0
         self.loops: list[tuple[int, int, int]] = []   # (from node, to node, factor index)
+        self._loop_measured = np.zeros((0, 3))        # each loop's relative pose, as the factor holds it
+        self._loop_sqrt_info = np.zeros((0, 3, 3))    # … and its noise's square-root information R
         self._pending = gtsam.NonlinearFactorGraph()
         self._pending_values = gtsam.Values()
         self._poses = np.zeros((0, 3))
@@ -84,14 +86,19 @@ class PoseGraph:
         self._pending.add(gtsam.BetweenFactorPose2(a, b, pose2(relative), noise))
 
     def add_loop(self, a: int, b: int, relative: np.ndarray, covariance: np.ndarray) -> None:
+        gaussian = gtsam.noiseModel.Gaussian.Covariance(covariance)
         robust = gtsam.noiseModel.Robust.Create(
-            gtsam.noiseModel.mEstimator.Cauchy.Create(self.config.loop_loss_scale),
-            gtsam.noiseModel.Gaussian.Covariance(covariance))
-        self._pending.add(gtsam.BetweenFactorPose2(a, b, pose2(relative), robust))
+            gtsam.noiseModel.mEstimator.Cauchy.Create(self.config.loop_loss_scale), gaussian)
+        measured = pose2(relative)
+        self._pending.add(gtsam.BetweenFactorPose2(a, b, measured, robust))
         self.loops.append((a, b, -1))
+        self._loop_measured = np.vstack([self._loop_measured, array(measured)])
+        self._loop_sqrt_info = np.concatenate([self._loop_sqrt_info, gaussian.R()[None]])
 
     def remove_loop(self, k: int) -> None:
         a, b, index = self.loops.pop(k)
+        self._loop_measured = np.delete(self._loop_measured, k, axis=0)
+        self._loop_sqrt_info = np.delete(self._loop_sqrt_info, k, axis=0)
         self.isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), [index])
         self._refresh()
 
@@ -100,6 +107,21 @@ class PoseGraph:
         if self._stale:
             self._refresh()
         return _whitened_norm(self.isam.getFactorsUnsafe().at(self.loops[k][2]), self.estimate)
+
+    def loop_errors(self, upto: int | None = None) -> np.ndarray:
+        """``loop_error`` of the first ``upto`` loops (all by default) at once, from the poses:
+        the between-factor's error Logmap(measured⁻¹ · a⁻¹ b) whitened by its R. Checking every
+        closure after each solve one factor at a time through gtsam cost a tenth of a long run."""
+        if self._stale:
+            self._refresh()
+        n = len(self.loops) if upto is None else upto
+        if n == 0:
+            return np.zeros(0)
+        ends = np.array([(a, b) for a, b, _ in self.loops[:n]])
+        pa, pb = self._poses[ends[:, 0]], self._poses[ends[:, 1]]
+        rel = _between(pa, pb)
+        error = _logmap(_between(self._loop_measured[:n], rel))
+        return np.linalg.norm(np.einsum("nij,nj->ni", self._loop_sqrt_info[:n], error), axis=1)
 
     def update(self, extra_iterations: int = 0) -> None:
         """Solve with what was added since the last call (and iterate more after a loop closure)."""
@@ -129,7 +151,7 @@ class PoseGraph:
 
     def _refresh(self) -> None:
         self.estimate = self.isam.calculateEstimate()
-        self._poses = np.array([array(self.estimate.atPose2(i)) for i in range(self.size)]).reshape(-1, 3)
+        self._poses = np.asarray(gtsam.utilities.extractPose2(self.estimate)).reshape(-1, 3)
         self._stale = False
 
     def marginal_covariance(self, i: int) -> np.ndarray:
@@ -151,6 +173,27 @@ class PoseGraph:
         if exact and self._stale:
             self._refresh()
         return self._poses.copy()
+
+
+def _between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise: the pose of b in a's frame (N×3), as Pose2.between."""
+    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
+    dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
+    dc = c * np.cos(b[:, 2]) + s * np.sin(b[:, 2])
+    ds = c * np.sin(b[:, 2]) - s * np.cos(b[:, 2])
+    return np.column_stack([c * dx + s * dy, -s * dx + c * dy, np.arctan2(ds, dc)])
+
+
+def _logmap(d: np.ndarray) -> np.ndarray:
+    """Row-wise SE(2) logarithm (x, y, θ) → (v_x, v_y, θ), as Pose2.Logmap."""
+    w = d[:, 2]
+    small = np.abs(w) < 1e-10
+    ws = np.where(small, 1.0, w)
+    c1, s = np.cos(ws) - 1.0, np.sin(ws)
+    k = ws / (c1 * c1 + s * s)
+    vx = (s * d[:, 0] - c1 * d[:, 1]) * k
+    vy = (c1 * d[:, 0] + s * d[:, 1]) * k
+    return np.column_stack([np.where(small, d[:, 0], vx), np.where(small, d[:, 1], vy), w])
 
 
 def _whitened_norm(factor, values: gtsam.Values) -> float:

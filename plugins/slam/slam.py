@@ -327,10 +327,16 @@ class Slam2D:
     def _solve_loops(self) -> None:
         self.graph.update(extra_iterations=3)
         lc = self.config.loop_closure
-        for k in reversed(range(len(self.graph.loops))):
-            if self.graph.loop_error(k) > lc.max_error:
-                self.graph.remove_loop(k)
-                self.stats.loops_rejected += 1
+        # The newest loop first, each removal re-solving the graph the older ones are checked on.
+        errors, k = self.graph.loop_errors(), len(self.graph.loops)
+        while k > 0:
+            far = np.flatnonzero(errors[:k] > lc.max_error)
+            if len(far) == 0:
+                break
+            k = int(far[-1])
+            self.graph.remove_loop(k)
+            self.stats.loops_rejected += 1
+            errors = self.graph.loop_errors(k)
 
     # -- outputs -------------------------------------------------------------------------------
     def pose_at(self, odom: np.ndarray | None) -> np.ndarray:
