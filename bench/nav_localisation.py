@@ -1,12 +1,13 @@
 """The SLAM's settings compared on navigation recordings: each recording's scans and odometry run
 through `sojourn slam run` once per setting, the optimised trajectory read at the end of every goal
-and compared with the ground truth there, beside the arrival error the live run recorded. The
+and compared with the ground truth there, beside the arrival error the live run recorded and the
+error of the SLAM's odometry alone (its prior, laid in the map from the SLAM's first pose). The
 offline trajectory is the one optimised after the whole run, so a loop closed after a goal also
 corrects the pose at that goal: it bounds from below what the live estimate could have been.
 
     .venv/bin/python bench/nav_localisation.py runs/demo/nav/navigate.mcap
     .venv/bin/python bench/nav_localisation.py runs/bench_nav/*.mcap --variant 'no scale=odometry_scale.estimate=false'
-    .venv/bin/python bench/nav_localisation.py runs/bench_nav_final/*.mcap --launch launch/navigate.yaml \
+    .venv/bin/python bench/nav_localisation.py runs/bench_nav/*.mcap --launch launch/navigate.yaml \
         --variant 'closures=loop_closure.enabled=true'
 
 Every variant starts from the SLAM settings and the odometry of the launch file's `slam` plugin
@@ -38,11 +39,26 @@ def launch_slam(launch: Path, namespace: str = "rover") -> tuple[dict, str]:
 
 
 def trajectory(recording: Path, config: Path, odom: str, settings: list[str], out: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The SLAM's optimised poses (x, y, θ) in map at its scans' stamps."""
     args = [a for s in settings for a in ("--set", s)]
     subprocess.run([sys.executable, "-m", "sojourn.core.cli", "slam", "run", str(recording), "-o", str(out),
                     "--config", str(config), "--odom", odom, *args], check=True, stdout=subprocess.DEVNULL)
     tum = np.loadtxt(out / "trajectory.tum", ndmin=2)
-    return (tum[:, 0] * 1e9).astype(np.int64), tum[:, 1:3]
+    qx, qy, qz, qw = tum[:, 4:8].T
+    yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy ** 2 + qz ** 2))
+    return (tum[:, 0] * 1e9).astype(np.int64), np.column_stack([tum[:, 1:3], yaw])
+
+
+def prior_at(recording: Path, odom: str, first_stamp: int, first_pose: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """The odometry alone at ``ends`` (x, y in map): its motion since the SLAM's first scan, from
+    the SLAM's first pose."""
+    from sojourn.plugins.slam.pose_graph import between, compose
+    from sojourn.plugins.slam.sources import read_odometry
+
+    track = read_odometry(recording, odom)
+    lo, hi = int(track.stamps[0]), int(track.stamps[-1])
+    start = track.at(int(np.clip(first_stamp, lo, hi)))
+    return np.array([compose(first_pose, between(start, track.at(int(np.clip(t, lo, hi)))))[:2] for t in ends])
 
 
 def main() -> None:
@@ -69,8 +85,11 @@ def main() -> None:
             truth = run.truth.at(ends).positions[:, :2]          # in map
             rows = {"live (recorded)": np.array([g.arrival_error_m for g in goals])}
             for name, extra in variants.items():
-                stamps, xy = trajectory(rec, config, odom, extra, Path(tmp) / f"{rec.stem}-{len(rows)}")
-                est = np.column_stack([np.interp(ends, stamps, xy[:, 0]), np.interp(ends, stamps, xy[:, 1])])
+                stamps, poses = trajectory(rec, config, odom, extra, Path(tmp) / f"{rec.stem}-{len(rows)}")
+                if len(rows) == 1:
+                    prior = prior_at(rec, odom, int(stamps[0]), poses[0], ends)
+                    rows[f"{odom.split('/', 1)[-1]} alone"] = np.hypot(*(prior - truth).T)
+                est = np.column_stack([np.interp(ends, stamps, poses[:, 0]), np.interp(ends, stamps, poses[:, 1])])
                 rows[name] = np.hypot(*(est - truth).T)
             for name, e in rows.items():
                 cells = " ".join(f"{v:.3f}" for v in e)
