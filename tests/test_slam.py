@@ -636,9 +636,19 @@ def test_a_line_match_recovers_an_offset_start_and_refuses_a_scan_that_matches_n
     assert np.hypot(*(best[:2] - true[:2])) < 0.05 and abs(best[2] - true[2]) < math.radians(0.05), (best, true)
     assert refine_to_lines(lines, hits + 50.0, true, true, 0.0, 0.0) is None     # nothing within reach
     assert refine_to_lines(LineMap(np.zeros((2, 2)), LineMatchConfig()), hits, true, true, 0.0, 0.0) is None
-    # The submap keeps one point per voxel, the mean of the returns in it.
-    pts = submap_points(np.array([[0.01, 0.01], [0.02, 0.02], [0.3, 0.3]]), 0.025)
-    assert sorted(map(tuple, np.round(pts, 3))) == [(0.015, 0.015), (0.3, 0.3)]
+    # The submap keeps one point per voxel, the mean of the returns in it, negative cells included.
+    pts = submap_points(np.array([[0.01, 0.01], [0.02, 0.02], [0.3, 0.3], [-0.51, 0.2], [-0.52, 0.21]]), 0.025)
+    assert sorted(map(tuple, np.round(pts, 3))) == [(-0.515, 0.205), (0.015, 0.015), (0.3, 0.3)]
+    # Lines are fitted as scan points meet them: in whatever order, the same lines as all at once.
+    eager = LineMap(lines.points, LineMatchConfig())
+    eager._fit(np.arange(len(lines.points)))
+    lazy = LineMap(lines.points, LineMatchConfig())
+    for part in np.array_split(np.random.default_rng(2).permutation(len(lines.points)), 7):
+        lazy._fit(np.concatenate([part, part[:3]]))
+    assert lazy._fitted.all() and lazy.usable.any() and not lazy.usable.all()
+    for a in ("usable", "centre"):
+        assert np.array_equal(getattr(lazy, a), getattr(eager, a)), a
+    assert np.allclose(np.abs(np.einsum("ij,ij->i", lazy.normal, eager.normal)), 1.0)
 
 
 def test_loop_closure_searches_run_beside_the_scans_and_change_nothing_but_when_they_run():
