@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -13,7 +14,10 @@ from sojourn.schemas import (
 )
 from sojourn.schemas.nav import PoseWithCovariance, TwistWithCovariance
 
-FOXGLOVE_SCHEMAS = Path(__file__).resolve().parents[1] / ".." / "shared" / "foxglove-schemas"
+# Foxglove's official JSON Schemas, read (never copied) to check our schemas against: beside the
+# checkout by default, or wherever SOJOURN_FOXGLOVE_SCHEMAS points (a clone elsewhere).
+FOXGLOVE_SCHEMAS = Path(os.environ.get("SOJOURN_FOXGLOVE_SCHEMAS",
+                                       Path(__file__).resolve().parents[1] / ".." / "shared" / "foxglove-schemas"))
 T0 = 1_700_000_000_123_456_789
 
 

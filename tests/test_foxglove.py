@@ -39,7 +39,8 @@ def test_round_trip_is_exact(key):
 @pytest.mark.parametrize("key", MAPPED)
 def test_valid_against_official_foxglove_schema(key):
     if not FOXGLOVE_SCHEMAS.is_dir():
-        pytest.skip(f"official Foxglove schemas not found at {FOXGLOVE_SCHEMAS.resolve()}")
+        pytest.skip(f"official Foxglove schemas not found at {FOXGLOVE_SCHEMAS.resolve()} "
+                    "(set SOJOURN_FOXGLOVE_SCHEMAS to their folder)")
     name, _, doc = record(MAPPED[key])
     official = json.loads((FOXGLOVE_SCHEMAS / f"{name.removeprefix('foxglove.')}.json").read_text())
     assert official["title"] == name
