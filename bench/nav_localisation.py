@@ -43,10 +43,9 @@ def trajectory(recording: Path, config: Path, odom: str, settings: list[str], ou
     args = [a for s in settings for a in ("--set", s)]
     subprocess.run([sys.executable, "-m", "sojourn.core.cli", "slam", "run", str(recording), "-o", str(out),
                     "--config", str(config), "--odom", odom, *args], check=True, stdout=subprocess.DEVNULL)
-    tum = np.loadtxt(out / "trajectory.tum", ndmin=2)
-    qx, qy, qz, qw = tum[:, 4:8].T
-    yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy ** 2 + qz ** 2))
-    return (tum[:, 0] * 1e9).astype(np.int64), np.column_stack([tum[:, 1:3], yaw])
+    from sojourn.plugins.evaluator import Trajectory
+    tum = Trajectory.from_tum(out / "trajectory.tum")
+    return tum.stamps, np.column_stack([tum.positions[:, :2], tum.yaw])
 
 
 def prior_at(recording: Path, odom: str, first_stamp: int, first_pose: np.ndarray, ends: np.ndarray) -> np.ndarray:

@@ -623,7 +623,8 @@ def test_a_match_to_the_returns_lines_is_not_pulled_short_as_the_grids_is(scans)
 
 
 def test_a_line_match_recovers_an_offset_start_and_refuses_a_scan_that_matches_nothing():
-    from sojourn.plugins.slam.lines import LineMap, LineMatchConfig, refine_to_lines, submap_points
+    from sojourn.plugins.slam.lines import LineMap, LineMatchConfig, refine_to_lines
+    from sojourn.plugins.slam.scan import voxel_filter
 
     submap, hits, true = _truth_submap_and_next_scan(400, 10)
     lines = submap.line_map(LineMatchConfig())
@@ -637,7 +638,7 @@ def test_a_line_match_recovers_an_offset_start_and_refuses_a_scan_that_matches_n
     assert refine_to_lines(lines, hits + 50.0, true, true, 0.0, 0.0) is None     # nothing within reach
     assert refine_to_lines(LineMap(np.zeros((2, 2)), LineMatchConfig()), hits, true, true, 0.0, 0.0) is None
     # The submap keeps one point per voxel, the mean of the returns in it, negative cells included.
-    pts = submap_points(np.array([[0.01, 0.01], [0.02, 0.02], [0.3, 0.3], [-0.51, 0.2], [-0.52, 0.21]]), 0.025)
+    pts = voxel_filter(np.array([[0.01, 0.01], [0.02, 0.02], [0.3, 0.3], [-0.51, 0.2], [-0.52, 0.21]]), 0.025)
     assert sorted(map(tuple, np.round(pts, 3))) == [(-0.515, 0.205), (0.015, 0.015), (0.3, 0.3)]
     # Lines are fitted as scan points meet them: in whatever order, the same lines as all at once.
     eager = LineMap(lines.points, LineMatchConfig())

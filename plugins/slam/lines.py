@@ -107,18 +107,6 @@ class LineMap:
         return matched, j[matched]
 
 
-def submap_points(points: np.ndarray, voxel: float) -> np.ndarray:
-    """One point per ``voxel`` cell: the mean of the returns that fell in it (cells in x, then y order)."""
-    if len(points) == 0:
-        return points.reshape(0, 2)
-    cell = np.floor(points / voxel).astype(np.int64)
-    cell -= cell.min(axis=0)
-    keys = cell[:, 0] * (int(cell[:, 1].max()) + 1) + cell[:, 1]
-    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    sums = np.column_stack([np.bincount(inverse, points[:, 0]), np.bincount(inverse, points[:, 1])])
-    return sums / counts[:, None]
-
-
 def refine_to_lines(lines: LineMap, points: np.ndarray, start: np.ndarray, prior: np.ndarray,
                     translation_weight: float, rotation_weight: float
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:

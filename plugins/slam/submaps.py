@@ -19,8 +19,9 @@ from pydantic import Field
 from sojourn.core.params import Settings
 
 from sojourn.plugins.slam.grid import GridConfig, ProbabilityGrid
-from sojourn.plugins.slam.lines import LineMap, LineMatchConfig, submap_points
+from sojourn.plugins.slam.lines import LineMap, LineMatchConfig
 from sojourn.plugins.slam.matching import BranchAndBound, MatchField, transform
+from sojourn.plugins.slam.scan import voxel_filter
 
 
 class SubmapConfig(Settings):
@@ -55,7 +56,7 @@ class Submap:
         """The submap's returns with their lines, for point-to-line refinement (lines.py)."""
         if self._lines is None or self._lines.config != config:
             returns = np.vstack(self._returns) if self._returns else np.zeros((0, 2))
-            self._lines = LineMap(submap_points(returns, config.voxel), config)
+            self._lines = LineMap(voxel_filter(returns, config.voxel), config)
         return self._lines
 
     def field(self, blur_sigma: float) -> MatchField:
