@@ -10,7 +10,10 @@ A recording's ground truth (``rover/ground_truth``) is sampled every 1/camera_hz
 setting's world light, surface and camera params (the same world otherwise: the recording's
 meshes are rebuilt from ``--world``), and run through ``StereoOdometry`` (OpenCV on one thread).
 Scored as the thesis does: mean and σ of the x–y error from the first pose, no fitting; the
-distance scale is the median chord ratio over 5 s (bench/vo_scale.py). One row per setting.
+distance scale is the median chord ratio over 5 s (bench/vo_scale.py); its spread along the drive is
+the per-segment scale: the drive cut every ``--segment-m`` metres of true travel, each piece's length
+along 5-s chords, estimate over truth (σ, least and most over the pieces; on a chained navigation
+drive these are what add up between the goals). One row per setting.
 """
 
 from __future__ import annotations
@@ -47,7 +50,20 @@ SETTINGS: dict[str, tuple[dict, dict, dict]] = {
 }
 
 
-def run(name: str, recording: Path, world_file: str, frames: int | None, hz: float, images: Path | None) -> dict:
+def segment_scales(est: np.ndarray, truth: np.ndarray, segment_m: float, span: int = 10) -> np.ndarray:
+    """Estimate over truth of the length along ``span``-sample chords (N×2 each), per piece of
+    ``segment_m`` metres of true travel (a last piece shorter than half of that is left out)."""
+    step = lambda a: np.hypot(*(a[span:] - a[:-span]).T)  # noqa: E731
+    e, t = step(est), step(truth)
+    travelled = np.cumsum(t) / span                      # each chord counts span times: per-sample length
+    piece = (travelled // segment_m).astype(int)
+    out = [e[piece == k].sum() / t[piece == k].sum() for k in range(piece.max() + 1)
+           if t[piece == k].sum() / span > segment_m / 2]
+    return np.array(out)
+
+
+def run(name: str, recording: Path, world_file: str, frames: int | None, hz: float, images: Path | None,
+        segment_m: float = 20.0) -> dict:
     import cv2
 
     from sojourn.core.transforms import RigidTransform
@@ -81,8 +97,11 @@ def run(name: str, recording: Path, world_file: str, frames: int | None, hz: flo
         est.append(base_from_cam @ RigidTransform.from_matrix(result.pose) @ base_from_cam.inverse())
     err = errors(truth, est)
     scale = distance_scale(np.array([p.translation[:2] for p in est]), np.array([p.translation[:2] for p in truth]))
+    pieces = segment_scales(np.array([p.translation[:2] for p in est]), np.array([p.translation[:2] for p in truth]),
+                            segment_m)
     return {"name": name, "frames": len(stamps), "distance": driven(gs, gt, stamps), "mean": float(err.mean()),
-            "std": float(err.std()), "final": float(err[-1]), "rejected": rejected, "scale": scale}
+            "std": float(err.std()), "final": float(err[-1]), "rejected": rejected, "scale": scale,
+            "pieces": pieces}
 
 
 def main() -> None:
@@ -94,18 +113,21 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=1, help="settings rendered at once")
     ap.add_argument("--images", type=Path, help="write one left image per setting here")
     ap.add_argument("--only", nargs="+", help="settings whose name starts with one of these")
+    ap.add_argument("--segment-m", type=float, default=20.0, help="length of the pieces the scale's spread is read on")
     a = ap.parse_args()
     names = [n for n in SETTINGS if not a.only or any(n.startswith(o) for o in a.only)]
     line = lambda r: (f"| {r['name']} | {r['mean']:.3f} | {r['std']:.3f} | {r['final']:.3f} | "  # noqa: E731
-                      f"{r['scale']:.4f} | {r['rejected']} |")
+                      f"{r['scale']:.4f} | {100 * (r['pieces'] - 1).std():.2f} | {100 * (r['pieces'].min() - 1):+.2f} / "
+                      f"{100 * (r['pieces'].max() - 1):+.2f} | {r['rejected']} |")
     rows = []
     with ProcessPoolExecutor(a.jobs) as pool:
-        for r in pool.map(run, names, *zip(*[(a.recording, a.world, a.frames, a.camera_hz, a.images)] * len(names))):
+        for r in pool.map(run, names, *zip(*[(a.recording, a.world, a.frames, a.camera_hz, a.images, a.segment_m)] * len(names))):
             rows.append(r)
             print(line(r), file=sys.stderr, flush=True)     # as each ends: a long run shows its progress
     print(f"\n{a.recording}: {rows[0]['frames']} pairs at {a.camera_hz:g} Hz, {rows[0]['distance']:.1f} m driven\n")
-    print("| light | mean ‖P_err‖ [m] | σ [m] | final [m] | distance scale | frames rejected |")
-    print("|---|---:|---:|---:|---:|---:|")
+    print(f"| light | mean ‖P_err‖ [m] | σ [m] | final [m] | distance scale | per {a.segment_m:g} m: σ [%] | "
+          "least / most [%] | frames rejected |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         print(line(r))
 

@@ -221,8 +221,10 @@ class StereoRenderer:
         self.first_stamp: int | None = None
         self._eyes = ThreadPoolExecutor(max_workers=2, thread_name_prefix="stereo-eye")
         # open3d commits (builds) the scene on its first cast, unguarded: do it here, on one thread,
-        # before the eyes cast into it at once.
-        cast_pinhole(scene, RigidTransform(), self.rays[:1, :1], surface=False)
+        # before the eyes cast into it at once. Without a scene the renderer still knows its rig
+        # (camera_infos, base_from_optical), as the odometry's benches use it.
+        if scene is not None:
+            cast_pinhole(scene, RigidTransform(), self.rays[:1, :1], surface=False)
 
     def sun_at(self, stamp: int) -> np.ndarray:
         """Unit vector towards the sun at ``stamp`` (ns): the camera's fixed sun if its params pin
