@@ -42,13 +42,14 @@ plugins:
     params: {world: "${world}", rate_hz: "${camera_hz}"}
   - name: visual_odometry
     plugin: visual_odometry
-    # The SLAM's distance is this odometry's: each pair measured against the one before (a keyframe
-    # keeps fewer than 120 of its ~200 inliers after one pair, so every pair becomes one), with 7-px
-    # KLT windows. Tracked from a keyframe over several pairs, the ground's texture stretches as the
-    # rover nears it and a square window's track lags, shortening the distance; the smaller window
-    # stretches less. On a nav_moderate drive rendered with three noise seeds (docs/navigation.md),
-    # the gyro heading + this distance came 0.056 m from the truth at the goals on average, 0.124 m
-    # with the defaults (11 px, min_tracked 50), the figure-eight's setting.
+    # The SLAM's distance is this odometry's: each pair measured against a keyframe a pair or two old
+    # (a keyframe keeps fewer than 120 of its ~200 inliers after a pair or two: on the benchmark's
+    # drives 99 % of the pairs became keyframes), with 7-px KLT windows. Tracked from a keyframe over
+    # several pairs, the ground's texture stretches as the rover nears it and a square window's track
+    # lags, shortening the distance; the smaller window stretches less. On a nav_moderate drive
+    # rendered with three pixel-noise seeds (bench/vo_nav.py; docs/navigation.md), the gyro heading
+    # with this distance came 0.056 m from the truth at the goals on average, 0.124 m with the
+    # defaults (11 px, min_tracked 50: the figure-eight's setting).
     params: {vo: {tracking: {window_px: 7}, stereo: {window_px: 7}, keyframes: {min_tracked: 120}}}
   - name: odometry_fusion
     plugin: odometry_fusion

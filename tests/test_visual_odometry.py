@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from conftest import Collector, launched, wait_for
 from sojourn.core import codec
@@ -76,10 +78,10 @@ def rig_of(renderer) -> StereoRig:
     return StereoRig.from_infos(infos["left"], infos["right"])
 
 
-def run(renderer, poses, frames: dict[int, np.ndarray] | None = None):
+def run(renderer, poses, frames: dict[int, np.ndarray] | None = None, config: VoConfig | None = None):
     """The odometry over renders at ``poses`` (``frames`` replaces some left images); the base
     poses it estimated, relative to its start, and the frame results."""
-    vo = StereoOdometry(rig_of(renderer), VoConfig())
+    vo = StereoOdometry(rig_of(renderer), config or VoConfig())
     b = renderer.base_from_optical["left"]
     estimates, results = [], []
     for i, pose in enumerate(poses):
@@ -122,6 +124,43 @@ def test_motion_is_estimated_along_known_paths(world, path, n, max_error_m, max_
     cov = [r.covariance for r in results]
     assert all(np.all(np.linalg.eigvalsh((c + c.T) / 2) >= -1e-12) for c in cov)
     assert np.trace(cov[-1]) > np.trace(cov[1]) > 0
+
+
+def navigation_setting() -> VoConfig:
+    """The visual odometry's settings in launch/navigate.yaml (the SLAM's distance there)."""
+    launch = yaml.safe_load((Path(__file__).resolve().parents[1] / "launch" / "navigate.yaml").read_text())
+    node = next(p for p in launch["plugins"] if p["plugin"] == "visual_odometry")
+    return VoConfig.model_validate(node["params"]["vo"])
+
+
+@pytest.mark.parametrize("path, n, max_error_m, max_yaw_deg", [
+    (straight, 10, 0.03, 1.0),
+    (arc, 10, 0.05, 1.5),
+    (turn_in_place, 10, 0.03, 1.5),
+])
+def test_the_navigations_pair_to_pair_setting_measures_the_same_paths(world, path, n, max_error_m, max_yaw_deg):
+    """navigate.yaml measures the pairs against a keyframe only a pair or two old (a keyframe keeps
+    fewer than its min_tracked inliers after a pair or two) with 7-px windows: the motion along the
+    same known paths is as right, and on the straight within 3 cm over 0.9 m."""
+    cfg, renderer = world
+    setting = navigation_setting()
+    truth = relative(path(cfg, n))
+    estimates, results = run(renderer, path(cfg, n), config=setting)
+    assert all(r.accepted for r in results), [r.reason for r in results]
+    keyframes = sum(r.keyframe for r in results[1:])
+    assert keyframes >= (n - 1) // 3, [r.inliers for r in results]
+    assert keyframes > sum(r.keyframe for r in run(renderer, path(cfg, n))[1][1:])
+    errors = [np.linalg.norm(e.translation - t.translation) for e, t in zip(estimates, truth)]
+    assert max(errors) < max_error_m, errors
+    assert math.degrees(heading_error(estimates[-1], truth[-1])) < max_yaw_deg
+
+
+def test_a_renderer_without_a_scene_still_gives_its_rig():
+    """The benches read the rig and the camera's mount from a renderer built without a world's scene."""
+    renderer = StereoRenderer(None, StereoCamera.Params())
+    rig = rig_of(renderer)
+    assert rig.baseline_m == pytest.approx(StereoCamera.Params().baseline_m)
+    assert renderer.base_from_optical["left"].translation[1] > renderer.base_from_optical["right"].translation[1]
 
 
 def test_blank_sky_and_lens_cap_frames_do_not_move_the_pose(world):
