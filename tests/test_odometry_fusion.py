@@ -153,3 +153,57 @@ def test_the_plugin_publishes_at_the_translations_stamps_once_the_heading_covers
         assert math.hypot(last.pose.pose.position.x - end[1], last.pose.pose.position.y - end[2]) < 0.01
         assert last.pose.pose.orientation.yaw() == pytest.approx(end[3], abs=1e-6)
     assert "not after the last" in run.out
+
+
+def _odometry(stamp: int, pose) -> Odometry:
+    x, y, z = pose.translation
+    qx, qy, qz, qw = pose.rotation
+    return Odometry(header=Header(stamp=stamp, frame_id="visual_odom"), child_frame_id="base_link",
+                    pose=PoseWithCovariance(pose=Pose(position=Vector3(x=x, y=y, z=z),
+                                                      orientation=Quaternion(x=qx, y=qy, z=qz, w=qw))))
+
+
+def test_a_visual_odometry_that_rolled_over_still_gives_its_distance():
+    """One bad pair rolls the visual odometry's attitude over by 150° (seen on nav_sparse): its later
+    relative motions are right, but its poses now lie in a tumbled frame. The fused track takes each
+    sample's motion in the source's own body frame, so the distance stays the truth's; the planar
+    projection of the tumbled poses (how the fusion read them before) is metres off."""
+    from sojourn.core.transforms import RigidTransform, quat_from_rpy
+    from sojourn.plugins.odometry_fusion import body_step
+
+    gt = truth(80)
+    vo_truth = gt[::25]
+    poses = [RigidTransform.from_xyz_yaw(x, y, 0.0, yaw) for _, x, y, yaw in vo_truth]
+    k = len(poses) // 3
+    tumble = RigidTransform(np.zeros(3), quat_from_rpy(math.radians(150), math.radians(-20), 0.0))
+    bad = poses[:k] + [poses[k] @ tumble @ poses[k].inverse() @ p for p in poses[k:]]
+    msgs = [_odometry(int(s), p) for s, p in zip(vo_truth[:, 0], bad)]
+    for i in range(k + 1, len(bad)):        # the relative motions after the bad pair are the truth's
+        assert np.allclose(body_step(msgs[i - 1], msgs[i]), (poses[i - 1].inverse() @ poses[i]).translation, atol=1e-9)
+
+    def run(with_motion: bool) -> np.ndarray:
+        history = HeadingHistory(int(90 * S))
+        for row in gt:
+            history.add((int(row[0]), *row[1:]))
+        fusion = HeadingDistanceFusion(history, int(2 * S))
+        out = []
+        for i, m in enumerate(msgs):
+            p = m.pose.pose
+            motion = (msgs[i - 1].header.stamp, body_step(msgs[i - 1], m)) if with_motion and i else None
+            out.append(fusion.step((m.header.stamp, p.position.x, p.position.y, p.orientation.yaw()), True, motion))
+        return np.array(out)
+
+    end = vo_truth[-1]
+    fused, planar_only = run(True), run(False)
+    assert math.hypot(fused[-1, 1] - end[1], fused[-1, 2] - end[2]) < 0.02
+    assert math.hypot(planar_only[-1, 1] - end[1], planar_only[-1, 2] - end[2]) > 1.0
+
+
+def test_a_step_up_a_slope_counts_its_horizontal_part():
+    from sojourn.plugins.odometry_fusion import levelled
+
+    pitch = math.radians(20)               # nose down in ROS's sense is positive pitch: driving downhill
+    x, y = levelled(np.array([1.0, 0.0, 0.0]), 0.0, pitch)
+    assert x == pytest.approx(math.cos(pitch)) and y == pytest.approx(0.0)
+    x, y = levelled(np.array([0.0, 1.0, 0.0]), math.radians(30), 0.0)
+    assert x == pytest.approx(0.0) and y == pytest.approx(math.cos(math.radians(30)))

@@ -6,8 +6,10 @@ driven from the ground's texture, slip or not (the Mars Exploration Rovers' reas
 but turns its heading by the small errors of each pair. This node takes the best of each, as
 robot_localization is told which state variables to take from which sensor: at each sample of
 ``translation`` (the visual odometry) the displacement since its previous sample, in its own
-body frame, is turned by ``heading``'s yaw (the gyro odometry) at that previous sample and added;
-the heading is ``heading``'s. Where ``translation`` goes silent for longer than ``max_gap_s``
+body frame (its relative motion alone, so an attitude the visual odometry has lost — a pose rolled
+over by a bad pair — does not turn it), levelled by ``heading``'s roll and pitch (the
+accelerometer's, where the gyro odometry publishes them; none: level) and turned by its yaw at
+that previous sample, is added; the heading is ``heading``'s. Where ``translation`` goes silent for longer than ``max_gap_s``
 (the camera stopped, a pair failed), ``heading``'s own displacement over the gap is used instead,
 and that is said. So is it for a sample whose position variance (x + y) grew by more than
 ``coasting_variance_m2`` since the one before: a visual odometry that rejected the pair carries
@@ -24,9 +26,11 @@ import math
 from bisect import bisect_left
 from collections import deque
 
+import numpy as np
 from pydantic import BaseModel, Field
 
 from sojourn.core.plugin import Input, Output, Plugin
+from sojourn.core.transforms import matrix_from_quat, rpy_from_quat
 from sojourn.schemas import Header, Odometry, Pose, Quaternion, Vector3
 from sojourn.schemas.nav import PoseWithCovariance
 
@@ -42,23 +46,53 @@ def _wrap(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
 
 
+def tilt(msg: Odometry) -> tuple[float, float]:
+    """(roll, pitch) of an odometry's orientation, rad."""
+    q = msg.pose.pose.orientation
+    roll, pitch, _ = rpy_from_quat(np.array([q.x, q.y, q.z, q.w]))
+    return roll, pitch
+
+
+def body_step(a: Odometry, b: Odometry) -> np.ndarray:
+    """b's position in a's body frame (3,): the source's own relative motion, whatever its attitude."""
+    pa, pb = a.pose.pose, b.pose.pose
+    qa = pa.orientation
+    d = np.array([pb.position.x - pa.position.x, pb.position.y - pa.position.y, pb.position.z - pa.position.z])
+    return matrix_from_quat(np.array([qa.x, qa.y, qa.z, qa.w])).T @ d
+
+
+def levelled(step: np.ndarray, roll: float, pitch: float) -> tuple[float, float]:
+    """A body-frame displacement's horizontal part in the yawed (level) frame: R_y(pitch)·R_x(roll)·step."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    x, y, z = step
+    y, z = cr * y - sr * z, sr * y + cr * z
+    return cp * x + sp * z, y
+
+
 class HeadingHistory:
-    """The heading source's planar poses over the last ``keep_ns``, looked up by stamp."""
+    """The heading source's planar poses (and roll, pitch) over the last ``keep_ns``, by stamp."""
 
     def __init__(self, keep_ns: int):
         self.keep_ns = keep_ns
         self.stamps: deque[int] = deque()
         self.poses: deque[Planar] = deque()
+        self.tilts: deque[tuple[float, float]] = deque()
 
-    def add(self, pose: Planar) -> bool:
+    def add(self, pose: Planar, tilt: tuple[float, float] = (0.0, 0.0)) -> bool:
         if self.stamps and pose[0] <= self.stamps[-1]:
             return False    # out of order or repeated: the history stays monotone
         self.stamps.append(pose[0])
         self.poses.append(pose)
+        self.tilts.append(tilt)
         while self.stamps and self.stamps[0] < pose[0] - self.keep_ns:
             self.stamps.popleft()
             self.poses.popleft()
+            self.tilts.popleft()
         return True
+
+    def tilt_at(self, stamp: int) -> tuple[float, float]:
+        """(roll, pitch) of the last sample at or before ``stamp`` (the first one before it)."""
+        return self.tilts[max(0, min(bisect_left(self.stamps, stamp), len(self.stamps) - 1))]
 
     def covers(self, stamp: int) -> bool:
         return bool(self.stamps) and self.stamps[0] <= stamp <= self.stamps[-1]
@@ -84,9 +118,13 @@ class HeadingDistanceFusion:
         self.gaps = 0
         self.coasted = 0      # samples whose motion was not measured
 
-    def step(self, sample: Planar, measured: bool = True) -> Planar:
+    def step(self, sample: Planar, measured: bool = True, motion: tuple[int, np.ndarray] | None = None) -> Planar:
         """The fused pose at ``sample``; ``measured=False``: the sample's motion is no measurement
-        (the translation source coasting), the heading source's displacement stands in."""
+        (the translation source coasting), the heading source's displacement stands in.
+        ``motion``: (the stamp of the translation source's sample it starts from, its displacement
+        since then in its body frame there, 3,: ``body_step``), levelled by the heading's tilt; used
+        when it starts from the previous sample taken, else (or without it) the planar poses'
+        difference in the earlier sample's yaw."""
         t = sample[0]
         heading = self.history.at(t)
         if self.pose is None:   # starts where the heading source is, so both frames agree at first
@@ -104,8 +142,11 @@ class HeadingDistanceFusion:
                 source = (self.last, sample)
             (_, ax, ay, ayaw), (_, bx, by, _) = source
             # The displacement in the source's body frame at the earlier sample, turned by the heading there.
-            c, s = math.cos(ayaw), math.sin(ayaw)
-            fx, fy = c * (bx - ax) + s * (by - ay), -s * (bx - ax) + c * (by - ay)
+            if source[0] is self.last and motion is not None and motion[0] == self.last[0]:
+                fx, fy = levelled(motion[1], *self.history.tilt_at(self.last[0]))
+            else:
+                c, s = math.cos(ayaw), math.sin(ayaw)
+                fx, fy = c * (bx - ax) + s * (by - ay), -s * (bx - ax) + c * (by - ay)
             yaw0 = self.history.at(t0)[3] if self.history.covers(t0) else self.pose[3]
             c, s = math.cos(yaw0), math.sin(yaw0)
             self.pose = (t, x0 + c * fx - s * fy, y0 + s * fx + c * fy, heading[3])
@@ -137,12 +178,13 @@ class OdometryFusion(Plugin):
         p = self.params
         self.history = HeadingHistory(int(p.keep_s * 1e9))
         self.fusion = HeadingDistanceFusion(self.history, int(p.max_gap_s * 1e9))
-        self.pending: deque[tuple[Planar, bool]] = deque()
+        self.pending: deque[tuple[Planar, bool, tuple[int, np.ndarray] | None]] = deque()
         self.gaps_said = 0
         self.last_variance: float | None = None
+        self.last_translation: Odometry | None = None
 
     def on_heading(self, msg: Odometry) -> None:
-        if self.history.add(planar(msg)):
+        if self.history.add(planar(msg), tilt(msg)):
             self.flush()
 
     def on_translation(self, msg: Odometry) -> None:
@@ -155,7 +197,10 @@ class OdometryFusion(Plugin):
         variance = float(cov[0, 0] + cov[1, 1])
         measured = self.last_variance is None or variance - self.last_variance <= self.params.coasting_variance_m2
         self.last_variance = variance
-        self.pending.append((sample, measured))
+        last = self.last_translation
+        motion = (last.header.stamp, body_step(last, msg)) if last is not None else None
+        self.last_translation = msg
+        self.pending.append((sample, measured, motion))
         if len(self.pending) > self.params.max_pending:
             dropped = self.pending.popleft()
             self.say("no_heading", "no heading covers the translation's stamps (the oldest held, %d, dropped): "
@@ -164,11 +209,11 @@ class OdometryFusion(Plugin):
 
     def flush(self) -> None:
         while self.pending and self.history.stamps and self.pending[0][0][0] <= self.history.stamps[-1]:
-            sample, measured = self.pending.popleft()
+            sample, measured, motion = self.pending.popleft()
             if not self.history.covers(sample[0]):
                 self.say("old", "dropping a translation sample older than the heading history (%d)", sample[0])
                 continue
-            t, x, y, yaw = self.fusion.step(sample, measured)
+            t, x, y, yaw = self.fusion.step(sample, measured, motion)
             if not measured:
                 self.say("coasting", "the translation source is coasting (its covariance grew by more than %.4f m²): "
                          "the heading odometry's displacement stands in (%d samples so far)",
