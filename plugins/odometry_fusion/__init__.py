@@ -9,9 +9,9 @@ robot_localization is told which state variables to take from which sensor: at e
 body frame (its relative motion alone, so an attitude the visual odometry has lost — a pose rolled
 over by a bad pair — does not turn it), levelled by ``heading``'s roll and pitch (the
 accelerometer's, where the gyro odometry publishes them; none: level) and turned by its yaw at
-that previous sample, is added; the heading is ``heading``'s. Where ``translation`` goes silent for longer than ``max_gap_s``
-(the camera stopped, a pair failed), ``heading``'s own displacement over the gap is used instead,
-and that is said. So is it for a sample whose position variance (x + y) grew by more than
+that previous sample, is added; the heading is ``heading``'s. Where ``translation`` goes silent
+for longer than ``max_gap_s`` (the camera stopped, a pair failed), ``heading``'s own displacement
+over the gap is used instead, and that is said. So is it for a sample whose position variance (x + y) grew by more than
 ``coasting_variance_m2`` since the one before: a visual odometry that rejected the pair carries
 its pose on at the last good velocity and says so by its covariance, and that is no measurement —
 had the rover just stopped or begun to turn on the spot, the coasting would be phantom distance.
@@ -23,7 +23,7 @@ translation's stamps, once ``heading`` covers them: the SLAM's prior (``odometry
 from __future__ import annotations
 
 import math
-from bisect import bisect_left
+from bisect import bisect_left, bisect_right
 from collections import deque
 
 import numpy as np
@@ -91,8 +91,8 @@ class HeadingHistory:
         return True
 
     def tilt_at(self, stamp: int) -> tuple[float, float]:
-        """(roll, pitch) of the last sample at or before ``stamp`` (the first one before it)."""
-        return self.tilts[max(0, min(bisect_left(self.stamps, stamp), len(self.stamps) - 1))]
+        """(roll, pitch) of the last sample at or before ``stamp`` (the first sample's before it)."""
+        return self.tilts[max(0, min(bisect_right(self.stamps, stamp) - 1, len(self.stamps) - 1))]
 
     def covers(self, stamp: int) -> bool:
         return bool(self.stamps) and self.stamps[0] <= stamp <= self.stamps[-1]
