@@ -5,16 +5,17 @@ its gyro heading holds to a fraction of a degree. Stereo visual odometry measure
 driven from the ground's texture, slip or not (the Mars Exploration Rovers' reason to carry it),
 but turns its heading by the small errors of each pair. This node takes the best of each, as
 robot_localization is told which state variables to take from which sensor: at each sample of
-``translation`` (the visual odometry) the displacement since its previous sample, in its own
-body frame (its relative motion alone, so an attitude the visual odometry has lost — a pose rolled
-over by a bad pair — does not turn it), levelled by ``heading``'s roll and pitch (the
-accelerometer's, where the gyro odometry publishes them; none: level) and turned by its yaw at
-that previous sample, is added; the heading is ``heading``'s. Where ``translation`` goes silent
-for longer than ``max_gap_s`` (the camera stopped, a pair failed), ``heading``'s own displacement
-over the gap is used instead, and that is said. So is it for a sample whose position variance (x + y) grew by more than
-``coasting_variance_m2`` since the one before: a visual odometry that rejected the pair carries
-its pose on at the last good velocity and says so by its covariance, and that is no measurement —
-had the rover just stopped or begun to turn on the spot, the coasting would be phantom distance.
+``translation`` (the visual odometry) the displacement since its previous sample, in its own body
+frame (its relative motion alone, so an attitude the visual odometry has lost — a pose rolled over
+by a bad pair — does not turn it), levelled by ``heading``'s roll and pitch (the accelerometer's,
+where the gyro odometry publishes them; none: level) and turned by its yaw at that previous sample,
+is added; the heading is ``heading``'s. Where ``translation`` goes silent for longer than
+``max_gap_s`` (the camera stopped, a pair failed), ``heading``'s own displacement over the gap is
+used instead, and that is said. So is it for a sample whose position variance (x + y) grew by more
+than ``coasting_variance_m2`` since the one before: a visual odometry that rejected the pair
+carries its pose on at the last good velocity and says so by its covariance, and that is no
+measurement — had the rover just stopped or begun to turn on the spot, the coasting would be
+phantom distance.
 
 The output (``odom``, frame ``odom_frame``, default ``fused_odom``) is published at the
 translation's stamps, once ``heading`` covers them: the SLAM's prior (``odometry: topic``).
