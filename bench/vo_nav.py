@@ -63,18 +63,26 @@ def pairs(recording: Path, world_file: str, seed: int, hz: float, cache: Path | 
     return out
 
 
-def prior_at_goals(recording: Path, stamps: np.ndarray, xy_yaw: np.ndarray) -> np.ndarray:
-    """The gyro odometry's heading with this track's distance, fused as odometry_fusion does, against
-    the truth at each goal's end (m)."""
+def prior_at_goals(recording: Path, stamps: np.ndarray, poses: list) -> np.ndarray:
+    """The gyro odometry's heading with this track's distance (its base poses, RigidTransform),
+    fused as odometry_fusion does — each step's body-frame motion, levelled by the gyro odometry's
+    tilt — against the truth at each goal's end (m)."""
     from sojourn.core.recording import read_messages
+    from sojourn.core.transforms import yaw_from_quat
     from sojourn.plugins.navigator.report import NavRun
-    from sojourn.plugins.odometry_fusion import HeadingDistanceFusion, HeadingHistory, planar
+    from sojourn.plugins.odometry_fusion import HeadingDistanceFusion, HeadingHistory, planar, tilt
 
     history = HeadingHistory(keep_ns=1 << 62)
     for _, _, _, msg in read_messages(recording, ["rover/odom"]):
-        history.add(planar(msg))
+        history.add(planar(msg), tilt(msg))
     fusion = HeadingDistanceFusion(history, max_gap_ns=int(2e9))
-    fused = np.array([fusion.step((int(s), *p))[:3] for s, p in zip(stamps, xy_yaw) if history.covers(int(s))])
+    fused = []
+    for i, (s, p) in enumerate(zip(stamps, poses)):
+        if history.covers(int(s)):
+            motion = (int(stamps[i - 1]), (poses[i - 1].inverse() @ p).translation) if i else None
+            x, y, _ = p.translation
+            fused.append(fusion.step((int(s), x, y, yaw_from_quat(p.rotation)), True, motion)[:3])
+    fused = np.array(fused)
     run = NavRun.read(recording)
     ends = np.array([g.end_ns for g in run.goals()])
     est = np.column_stack([np.interp(ends, fused[:, 0], fused[:, 1]), np.interp(ends, fused[:, 0], fused[:, 2])])
@@ -84,7 +92,7 @@ def prior_at_goals(recording: Path, stamps: np.ndarray, xy_yaw: np.ndarray) -> n
 def score(recording: Path, images: dict[str, np.ndarray], setting: dict) -> dict:
     import cv2
 
-    from sojourn.core.transforms import RigidTransform, yaw_from_quat
+    from sojourn.core.transforms import RigidTransform
     from sojourn.plugins.stereo_camera import StereoCamera, StereoRenderer
     from sojourn.plugins.visual_odometry import StereoOdometry, StereoRig, VoConfig
 
@@ -102,7 +110,7 @@ def score(recording: Path, images: dict[str, np.ndarray], setting: dict) -> dict
     cpu = (time.process_time() - cpu) / len(est)
     xy = np.array([p.translation[:2] for p in est])
     truth = np.array([at(gs, gt, int(s)).translation[:2] for s in images["stamps"]])
-    goals = prior_at_goals(recording, images["stamps"], np.column_stack([xy, [yaw_from_quat(p.rotation) for p in est]]))
+    goals = prior_at_goals(recording, images["stamps"], est)
     return {"goals": float(goals.mean()), "scale": distance_scale(xy, truth),
             "piece_sd": float(100 * (segment_scales(xy, truth, 20.0) - 1).std()),
             "keyframes": keyframes / len(est), "ms": 1000 * cpu}

@@ -48,7 +48,7 @@ plugins:
     # several pairs, the ground's texture stretches as the rover nears it and a square window's track
     # lags, shortening the distance; the smaller window stretches less. On a nav_moderate drive
     # rendered with three pixel-noise seeds (bench/vo_nav.py; docs/navigation.md), the gyro heading
-    # with this distance came 0.056 m from the truth at the goals on average, 0.124 m with the
+    # with this distance came 0.054 m from the truth at the goals on average, 0.129 m with the
     # defaults (11 px, min_tracked 50: the figure-eight's setting).
     params: {vo: {tracking: {window_px: 7}, stereo: {window_px: 7}, keyframes: {min_tracked: 120}}}
   - name: odometry_fusion
