@@ -96,9 +96,8 @@ def run(name: str, recording: Path, world_file: str, frames: int | None, hz: flo
         truth.append(pose)
         est.append(base_from_cam @ RigidTransform.from_matrix(result.pose) @ base_from_cam.inverse())
     err = errors(truth, est)
-    scale = distance_scale(np.array([p.translation[:2] for p in est]), np.array([p.translation[:2] for p in truth]))
-    pieces = segment_scales(np.array([p.translation[:2] for p in est]), np.array([p.translation[:2] for p in truth]),
-                            segment_m)
+    xy, truth_xy = np.array([p.translation[:2] for p in est]), np.array([p.translation[:2] for p in truth])
+    scale, pieces = distance_scale(xy, truth_xy), segment_scales(xy, truth_xy, segment_m)
     return {"name": name, "frames": len(stamps), "distance": driven(gs, gt, stamps), "mean": float(err.mean()),
             "std": float(err.std()), "final": float(err[-1]), "rejected": rejected, "scale": scale,
             "pieces": pieces}

@@ -35,16 +35,36 @@ from visual_odometry import at, trajectory  # noqa: E402
 from vo_light import segment_scales  # noqa: E402
 from vo_scale import distance_scale  # noqa: E402
 
-DEFAULT_SETTINGS = {
-    "defaults (the figure-eight's: 11-px windows, min_tracked 50)": {},
-    "navigate.yaml (7-px windows, min_tracked 120)": {"tracking": {"window_px": 7}, "stereo": {"window_px": 7},
-                                                      "keyframes": {"min_tracked": 120}},
-}
+def navigation_setting() -> dict:
+    """The visual odometry's settings in launch/navigate.yaml, read from the file (not a copy)."""
+    import yaml
+
+    launch = yaml.safe_load((ROOT / "launch" / "navigate.yaml").read_text())
+    return next(p for p in launch["plugins"] if p["plugin"] == "visual_odometry")["params"]["vo"]
 
 
-def pairs(recording: Path, world_file: str, seed: int, hz: float, cache: Path | None) -> dict[str, np.ndarray]:
+class Drive:
+    """What every setting is scored against, read from the recording once: the ground truth, the
+    gyro odometry's history and the goals' ends with the truth there."""
+
+    def __init__(self, recording: Path):
+        from sojourn.core.recording import read_messages
+        from sojourn.plugins.navigator.report import NavRun
+        from sojourn.plugins.odometry_fusion import HeadingHistory, planar, tilt
+
+        self.recording = recording
+        self.gs, self.gt = trajectory(recording, "rover/ground_truth")
+        self.history = HeadingHistory(keep_ns=1 << 62)
+        for _, _, _, msg in read_messages(recording, ["rover/odom"]):
+            self.history.add(planar(msg), tilt(msg))
+        run = NavRun.read(recording)
+        self.ends = np.array([g.end_ns for g in run.goals()])
+        self.truth_at_ends = run.truth.at(self.ends).positions[:, :2]
+
+
+def pairs(drive: Drive, world_file: str, seed: int, hz: float, cache: Path | None) -> dict[str, np.ndarray]:
     """The drive's stereo pairs rendered with pixel-noise ``seed`` (stamps, left, right)."""
-    path = cache / f"{recording.stem}-seed{seed}.npz" if cache else None
+    path = cache / f"{drive.recording.stem}-seed{seed}.npz" if cache else None
     if path is not None and path.exists():
         return dict(np.load(path))
     from sojourn.plugins.mars_world import build_meshes, load_world, raycasting_scene
@@ -53,9 +73,8 @@ def pairs(recording: Path, world_file: str, seed: int, hz: float, cache: Path | 
     world = load_world(world_file)
     renderer = StereoRenderer(raycasting_scene(build_meshes(world)),
                               StereoCamera.Params.model_validate({"world": world_file, "seed": seed}), world)
-    gs, gt = trajectory(recording, "rover/ground_truth")
-    stamps = np.arange(gs[0], gs[-1] + 1, int(round(1e9 / hz)), dtype=np.int64)
-    images = [renderer.render(at(gs, gt, int(s)), int(s)) for s in stamps]
+    stamps = np.arange(drive.gs[0], drive.gs[-1] + 1, int(round(1e9 / hz)), dtype=np.int64)
+    images = [renderer.render(at(drive.gs, drive.gt, int(s)), int(s)) for s in stamps]
     out = {"stamps": stamps, "left": np.array([i["left"] for i in images]), "right": np.array([i["right"] for i in images])}
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -63,33 +82,27 @@ def pairs(recording: Path, world_file: str, seed: int, hz: float, cache: Path | 
     return out
 
 
-def prior_at_goals(recording: Path, stamps: np.ndarray, poses: list) -> np.ndarray:
+def prior_at_goals(drive: Drive, stamps: np.ndarray, poses: list) -> np.ndarray:
     """The gyro odometry's heading with this track's distance (its base poses, RigidTransform),
     fused as odometry_fusion does — each step's body-frame motion, levelled by the gyro odometry's
     tilt — against the truth at each goal's end (m)."""
-    from sojourn.core.recording import read_messages
     from sojourn.core.transforms import yaw_from_quat
-    from sojourn.plugins.navigator.report import NavRun
-    from sojourn.plugins.odometry_fusion import HeadingDistanceFusion, HeadingHistory, planar, tilt
+    from sojourn.plugins.odometry_fusion import HeadingDistanceFusion
 
-    history = HeadingHistory(keep_ns=1 << 62)
-    for _, _, _, msg in read_messages(recording, ["rover/odom"]):
-        history.add(planar(msg), tilt(msg))
-    fusion = HeadingDistanceFusion(history, max_gap_ns=int(2e9))
+    fusion = HeadingDistanceFusion(drive.history, max_gap_ns=int(2e9))
     fused = []
     for i, (s, p) in enumerate(zip(stamps, poses)):
-        if history.covers(int(s)):
+        if drive.history.covers(int(s)):
             motion = (int(stamps[i - 1]), (poses[i - 1].inverse() @ p).translation) if i else None
             x, y, _ = p.translation
             fused.append(fusion.step((int(s), x, y, yaw_from_quat(p.rotation)), True, motion)[:3])
     fused = np.array(fused)
-    run = NavRun.read(recording)
-    ends = np.array([g.end_ns for g in run.goals()])
-    est = np.column_stack([np.interp(ends, fused[:, 0], fused[:, 1]), np.interp(ends, fused[:, 0], fused[:, 2])])
-    return np.hypot(*(est - run.truth.at(ends).positions[:, :2]).T)
+    est = np.column_stack([np.interp(drive.ends, fused[:, 0], fused[:, 1]),
+                           np.interp(drive.ends, fused[:, 0], fused[:, 2])])
+    return np.hypot(*(est - drive.truth_at_ends).T)
 
 
-def score(recording: Path, images: dict[str, np.ndarray], setting: dict) -> dict:
+def score(drive: Drive, images: dict[str, np.ndarray], setting: dict) -> dict:
     import cv2
 
     from sojourn.core.transforms import RigidTransform
@@ -101,7 +114,6 @@ def score(recording: Path, images: dict[str, np.ndarray], setting: dict) -> dict
     infos = rig.camera_infos(0)
     base_from_cam = rig.base_from_optical["left"]
     vo = StereoOdometry(StereoRig.from_infos(infos["left"], infos["right"]), VoConfig.model_validate(setting))
-    gs, gt = trajectory(recording, "rover/ground_truth")
     est, keyframes, cpu = [], 0, time.process_time()
     for stamp, left, right in zip(images["stamps"], images["left"], images["right"]):
         result = vo.process_frame(left, right, stamp * 1e-9)
@@ -109,8 +121,8 @@ def score(recording: Path, images: dict[str, np.ndarray], setting: dict) -> dict
         est.append(base_from_cam @ RigidTransform.from_matrix(result.pose) @ base_from_cam.inverse())
     cpu = (time.process_time() - cpu) / len(est)
     xy = np.array([p.translation[:2] for p in est])
-    truth = np.array([at(gs, gt, int(s)).translation[:2] for s in images["stamps"]])
-    goals = prior_at_goals(recording, images["stamps"], est)
+    truth = np.array([at(drive.gs, drive.gt, int(s)).translation[:2] for s in images["stamps"]])
+    goals = prior_at_goals(drive, images["stamps"], est)
     return {"goals": float(goals.mean()), "scale": distance_scale(xy, truth),
             "piece_sd": float(100 * (segment_scales(xy, truth, 20.0) - 1).std()),
             "keyframes": keyframes / len(est), "ms": 1000 * cpu}
@@ -127,13 +139,14 @@ def main() -> None:
                     help="a VoConfig (config.py) to score, instead of the two defaults")
     a = ap.parse_args()
     world = a.world or str(ROOT / "plugins/mars_world/worlds" / f"nav_{a.recording.stem}.yaml")
-    settings = dict(s.split("=", 1) for s in a.setting) if a.setting else DEFAULT_SETTINGS
-    settings = {k: json.loads(v) if isinstance(v, str) else v for k, v in settings.items()}
+    settings = ({k: json.loads(v) for k, v in (s.split("=", 1) for s in a.setting)} if a.setting else
+                {"defaults (the figure-eight's)": {}, "navigate.yaml's": navigation_setting()})
+    drive = Drive(a.recording)
     rows = {name: [] for name in settings}
     for seed in a.seeds:
-        images = pairs(a.recording, world, seed, a.camera_hz, a.cache)
+        images = pairs(drive, world, seed, a.camera_hz, a.cache)
         for name, setting in settings.items():
-            rows[name].append(score(a.recording, images, setting))
+            rows[name].append(score(drive, images, setting))
             print(f"seed {seed}: {name}: {rows[name][-1]}", file=sys.stderr, flush=True)
     print(f"\n{a.recording}: {len(images['stamps'])} pairs at {a.camera_hz:g} Hz, pixel-noise seeds {a.seeds}\n")
     print("| visual odometry | prior at the goals, mean [m], per seed | over seeds | distance scale | "
