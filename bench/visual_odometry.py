@@ -65,6 +65,26 @@ def at(stamps: np.ndarray, poses: list[RigidTransform], t: int) -> RigidTransfor
     return poses[i - 1].interpolate(poses[i], float(np.clip(f, 0.0, 1.0)))
 
 
+def camera_stamps(start: int, end: int, hz: float, frames: int | None = None) -> np.ndarray:
+    """Every 1/hz s of sim time from ``start`` to ``end`` (ns), the first ``frames`` of them."""
+    return np.arange(start, end + 1, int(round(1e9 / hz)), dtype=np.int64)[:frames]
+
+
+class BaseOdometry:
+    """``StereoOdometry`` on the stereo camera's rig and mount (a renderer's, as the plugin learns
+    them from its CameraInfos and TF), each frame's pose given as the rover's base pose."""
+
+    def __init__(self, renderer, config: VoConfig | None = None):
+        infos = renderer.camera_infos(0)
+        self.vo = StereoOdometry(StereoRig.from_infos(infos["left"], infos["right"]), config or VoConfig())
+        self.base_from_cam = renderer.base_from_optical["left"]
+
+    def process(self, left: np.ndarray, right: np.ndarray, stamp_ns: int):
+        """(base pose, the frame's ``FrameResult``)."""
+        result = self.vo.process_frame(left, right, stamp_ns * 1e-9)
+        return self.base_from_cam @ RigidTransform.from_matrix(result.pose) @ self.base_from_cam.inverse(), result
+
+
 def recorded_pairs(path: Path, limit: int | None) -> tuple[np.ndarray, list[dict[str, np.ndarray]]]:
     """The recording's left/right mono8 pairs with one stamp, in stamp order."""
     halves: dict[int, dict[str, np.ndarray]] = {}
@@ -115,17 +135,14 @@ def main() -> None:
     gt_stamps, gt = trajectory(a.recording, "rover/ground_truth")
     wo_stamps, wo = trajectory(a.recording, "rover/odom")
     start, end = max(gt_stamps[0], wo_stamps[0]), min(gt_stamps[-1], wo_stamps[-1])
-    stamps = np.arange(start, end + 1, int(round(1e9 / hz)), dtype=np.int64)[:a.frames]
+    stamps = camera_stamps(start, end, hz, a.frames)
     recorded = None
     if a.recorded_images:
         stamps, recorded = recorded_pairs(a.recording, a.frames)
         hz = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
 
     renderer = StereoRenderer(raycasting_scene(build_meshes(load_world(DEFAULT_WORLD))), StereoCamera.Params())
-    infos = renderer.camera_infos(0)
-    rig = StereoRig.from_infos(infos["left"], infos["right"])
-    base_from_cam = renderer.base_from_optical["left"]
-    vo = StereoOdometry(rig, VoConfig())
+    vo = BaseOdometry(renderer)
 
     truth, visual, wheel, vo_ms, vo_cpu_ms, render_s = [], [], [], [], [], 0.0
     rejected = keyframes = 0
@@ -144,14 +161,14 @@ def main() -> None:
             if cached is not None:
                 np.savez(cached, **pair)
         t1, c1 = time.perf_counter(), time.thread_time()
-        result = vo.process_frame(pair["left"], pair["right"], stamp * 1e-9)
+        base, result = vo.process(pair["left"], pair["right"], stamp)
         vo_ms.append(1000 * (time.perf_counter() - t1))
         vo_cpu_ms.append(1000 * (time.thread_time() - c1))
         render_s += t1 - t0
         rejected += not result.accepted
         keyframes += result.keyframe
         truth.append(pose)
-        visual.append(base_from_cam @ RigidTransform.from_matrix(result.pose) @ base_from_cam.inverse())
+        visual.append(base)
         wheel.append(at(wo_stamps, wo, int(stamp)))
         if n % 50 == 0:
             print(f"  frame {n}/{len(stamps)}: {result.inliers} inliers, {result.reason or 'ok'}", file=sys.stderr)

@@ -28,7 +28,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
-from visual_odometry import at, driven, errors, trajectory  # noqa: E402
+from visual_odometry import BaseOdometry, at, camera_stamps, driven, errors, trajectory  # noqa: E402
 from vo_scale import distance_scale  # noqa: E402
 
 #: name → (world light, world surface, camera params) overrides. The first is the look before the
@@ -66,10 +66,8 @@ def run(name: str, recording: Path, world_file: str, frames: int | None, hz: flo
         segment_m: float = 20.0) -> dict:
     import cv2
 
-    from sojourn.core.transforms import RigidTransform
     from sojourn.plugins.mars_world import build_meshes, load_world, raycasting_scene
     from sojourn.plugins.stereo_camera import StereoCamera, StereoRenderer
-    from sojourn.plugins.visual_odometry import StereoOdometry, StereoRig, VoConfig
 
     cv2.setNumThreads(1)
     light, surface, camera = SETTINGS[name]
@@ -78,11 +76,9 @@ def run(name: str, recording: Path, world_file: str, frames: int | None, hz: flo
                                      "surface": world.surface.model_copy(update=surface)})
     params = StereoCamera.Params.model_validate({"world": world_file, **camera})
     renderer = StereoRenderer(raycasting_scene(build_meshes(world)), params, world)
-    infos = renderer.camera_infos(0)
-    vo = StereoOdometry(StereoRig.from_infos(infos["left"], infos["right"]), VoConfig())
-    base_from_cam = renderer.base_from_optical["left"]
+    vo = BaseOdometry(renderer)
     gs, gt = trajectory(recording, "rover/ground_truth")
-    stamps = np.arange(gs[0], gs[-1] + 1, int(round(1e9 / hz)), dtype=np.int64)[:frames]
+    stamps = camera_stamps(gs[0], gs[-1], hz, frames)
     truth, est, rejected = [], [], 0
     for n, stamp in enumerate(stamps):
         pose = at(gs, gt, int(stamp))
@@ -91,10 +87,10 @@ def run(name: str, recording: Path, world_file: str, frames: int | None, hz: flo
             images.mkdir(parents=True, exist_ok=True)
             slug = name.split(":")[0].split(" (")[0].replace(" ", "_").replace(",", "").replace("%", "pct")
             cv2.imwrite(str(images / f"{slug}.png"), pair["left"])
-        result = vo.process_frame(pair["left"], pair["right"], stamp * 1e-9)
+        base, result = vo.process(pair["left"], pair["right"], stamp)
         rejected += not result.accepted
         truth.append(pose)
-        est.append(base_from_cam @ RigidTransform.from_matrix(result.pose) @ base_from_cam.inverse())
+        est.append(base)
     err = errors(truth, est)
     xy, truth_xy = np.array([p.translation[:2] for p in est]), np.array([p.translation[:2] for p in truth])
     scale, pieces = distance_scale(xy, truth_xy), segment_scales(xy, truth_xy, segment_m)
@@ -115,9 +111,12 @@ def main() -> None:
     ap.add_argument("--segment-m", type=float, default=20.0, help="length of the pieces the scale's spread is read on")
     a = ap.parse_args()
     names = [n for n in SETTINGS if not a.only or any(n.startswith(o) for o in a.only)]
-    line = lambda r: (f"| {r['name']} | {r['mean']:.3f} | {r['std']:.3f} | {r['final']:.3f} | "  # noqa: E731
-                      f"{r['scale']:.4f} | {100 * (r['pieces'] - 1).std():.2f} | {100 * (r['pieces'].min() - 1):+.2f} / "
-                      f"{100 * (r['pieces'].max() - 1):+.2f} | {r['rejected']} |")
+    def line(r: dict) -> str:
+        p = 100 * (r["pieces"] - 1)
+        spread = f"{p.std():.2f} | {p.min():+.2f} / {p.max():+.2f}" if len(p) else "– | – (shorter than a piece)"
+        return (f"| {r['name']} | {r['mean']:.3f} | {r['std']:.3f} | {r['final']:.3f} | {r['scale']:.4f} | "
+                f"{spread} | {r['rejected']} |")
+
     rows = []
     with ProcessPoolExecutor(a.jobs) as pool:
         for r in pool.map(run, names, *zip(*[(a.recording, a.world, a.frames, a.camera_hz, a.images, a.segment_m)] * len(names))):

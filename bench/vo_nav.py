@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 import sojourn.core  # noqa: E402,F401  (the pinned SIMD kernels before numpy: core/simd.py)
 import numpy as np  # noqa: E402
 
-from visual_odometry import at, trajectory  # noqa: E402
+from visual_odometry import BaseOdometry, at, camera_stamps, trajectory  # noqa: E402
 from vo_light import segment_scales  # noqa: E402
 from vo_scale import distance_scale  # noqa: E402
 
@@ -73,7 +73,7 @@ def pairs(drive: Drive, world_file: str, seed: int, hz: float, cache: Path | Non
     world = load_world(world_file)
     renderer = StereoRenderer(raycasting_scene(build_meshes(world)),
                               StereoCamera.Params.model_validate({"world": world_file, "seed": seed}), world)
-    stamps = np.arange(drive.gs[0], drive.gs[-1] + 1, int(round(1e9 / hz)), dtype=np.int64)
+    stamps = camera_stamps(drive.gs[0], drive.gs[-1], hz)
     images = [renderer.render(at(drive.gs, drive.gt, int(s)), int(s)) for s in stamps]
     out = {"stamps": stamps, "left": np.array([i["left"] for i in images]), "right": np.array([i["right"] for i in images])}
     if path is not None:
@@ -105,20 +105,16 @@ def prior_at_goals(drive: Drive, stamps: np.ndarray, poses: list) -> np.ndarray:
 def score(drive: Drive, images: dict[str, np.ndarray], setting: dict) -> dict:
     import cv2
 
-    from sojourn.core.transforms import RigidTransform
     from sojourn.plugins.stereo_camera import StereoCamera, StereoRenderer
-    from sojourn.plugins.visual_odometry import StereoOdometry, StereoRig, VoConfig
+    from sojourn.plugins.visual_odometry import VoConfig
 
     cv2.setNumThreads(1)
-    rig = StereoRenderer(None, StereoCamera.Params())        # the rig and mount alone
-    infos = rig.camera_infos(0)
-    base_from_cam = rig.base_from_optical["left"]
-    vo = StereoOdometry(StereoRig.from_infos(infos["left"], infos["right"]), VoConfig.model_validate(setting))
+    vo = BaseOdometry(StereoRenderer(None, StereoCamera.Params()), VoConfig.model_validate(setting))  # the rig alone
     est, keyframes, cpu = [], 0, time.process_time()
     for stamp, left, right in zip(images["stamps"], images["left"], images["right"]):
-        result = vo.process_frame(left, right, stamp * 1e-9)
+        base, result = vo.process(left, right, int(stamp))
         keyframes += result.keyframe
-        est.append(base_from_cam @ RigidTransform.from_matrix(result.pose) @ base_from_cam.inverse())
+        est.append(base)
     cpu = (time.process_time() - cpu) / len(est)
     xy = np.array([p.translation[:2] for p in est])
     truth = np.array([at(drive.gs, drive.gt, int(s)).translation[:2] for s in images["stamps"]])

@@ -21,11 +21,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
-from visual_odometry import at, recorded_pairs, trajectory  # noqa: E402
+from visual_odometry import BaseOdometry, at, recorded_pairs, trajectory  # noqa: E402
 
-from sojourn.core.transforms import RigidTransform  # noqa: E402
 from sojourn.plugins.stereo_camera import StereoCamera, StereoRenderer  # noqa: E402
-from sojourn.plugins.visual_odometry import StereoOdometry, StereoRig, VoConfig  # noqa: E402
+from sojourn.plugins.visual_odometry import VoConfig  # noqa: E402
 
 SPAN = 10
 
@@ -33,16 +32,10 @@ SPAN = 10
 def score(path: Path, tracking: int, stereo: int, frames: int | None) -> tuple[float, float, float]:
     stamps, pairs = recorded_pairs(path, frames)
     gs, gt = trajectory(path, "rover/ground_truth")
-    renderer = StereoRenderer(None, StereoCamera.Params())   # its rig and mount, as the plugin learns them
-    infos = renderer.camera_infos(0)
-    base_from_cam = renderer.base_from_optical["left"]
     cfg = VoConfig.model_validate({"tracking": {"window_px": tracking}, "stereo": {"window_px": stereo}})
-    vo = StereoOdometry(StereoRig.from_infos(infos["left"], infos["right"]), cfg)
-    est = []
-    for stamp, pair in zip(stamps, pairs):
-        result = vo.process_frame(pair["left"], pair["right"], stamp * 1e-9)
-        est.append((base_from_cam @ RigidTransform.from_matrix(result.pose) @ base_from_cam.inverse()).translation[:2])
-    est = np.array(est)
+    vo = BaseOdometry(StereoRenderer(None, StereoCamera.Params()), cfg)   # the rig alone
+    est = np.array([vo.process(pair["left"], pair["right"], stamp)[0].translation[:2]
+                    for stamp, pair in zip(stamps, pairs)])
     truth = np.array([at(gs, gt, int(s)).translation[:2] for s in stamps])
     err = np.hypot(*((est - est[0]) - (truth - truth[0])).T)
     return distance_scale(est, truth), float(err.mean()), float(err[-1])
