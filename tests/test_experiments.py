@@ -11,7 +11,7 @@ import pytest
 
 from conftest import sojourn
 from planar_world import World, compose, drifting_odometry, loop_path
-from sojourn.core.recording import McapRecorder
+from sojourn.core.recording import McapRecorder, read_messages
 from sojourn.core.tf import to_msg
 from sojourn.core.transforms import RigidTransform
 from sojourn.plugins.evaluator.experiments import derive, sweep, sweep_markdown, table_markdown, table_rows
@@ -134,3 +134,25 @@ def test_the_table_over_seeds_gives_each_rows_spread(recording, tmp_path):
                       "-o", str(out))
     assert missing.returncode == 1 and "no launch file" in missing.stdout
     assert sojourn("experiment", "table", "-o", str(out)).returncode == 1
+
+
+def test_the_seeds_drive_takes_the_launch_files_param_overrides(tmp_path):
+    launch = tmp_path / "ticks.yaml"
+    launch.write_text(
+        "name: ticks\nnamespace: ticks\nbus: {listen: ['tcp/127.0.0.1:7391']}\n"
+        "args: {seed: 0, slip_seed: 1, out: none.mcap, maps: none}\n"
+        "plugins:\n"
+        "  - {name: ticker, plugin: 'fixture_plugins:Ticker', params: {period_s: 5.0}}\n"
+        "  - {name: recorder, plugin: recorder, params: {output: '${out}'}}\n")
+    out = tmp_path / "seeds"
+    r = sojourn("experiment", "table", "--seeds", "1", "-o", str(out), "--launch", str(launch), "--for", "3",
+                "--launch-set", "ticker.period_s=0.1", timeout=120)
+    # The drive ran with the override (5 s between ticks otherwise: none in 3 s); the table then
+    # names what such a recording lacks.
+    recording = out / "seed_0" / "mission.mcap"
+    ticks = sum(1 for _ in read_messages(recording, ["ticks/tick"])) if recording.exists() else 0
+    assert ticks >= 10, r.stdout
+    assert r.returncode == 1 and "ground_truth" in r.stdout
+    bad = sojourn("experiment", "table", "--seeds", "1", "-o", str(tmp_path / "bad"), "--launch", str(launch),
+                  "--for", "3", "--launch-set", "nobody.period_s=1", timeout=120)
+    assert bad.returncode == 1 and "nobody.period_s" in (tmp_path / "bad" / "seed_0" / "launch.log").read_text()

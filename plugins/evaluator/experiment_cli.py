@@ -33,6 +33,10 @@ def register(subparsers) -> None:
                    help="the drive for --seeds; it takes the args seed, slip_seed, out and maps (default: the mission)")
     t.add_argument("--arg", action="append", default=[], metavar="NAME=V",
                    help="--seeds: an argument of the launch file, e.g. speed=0.2 (repeatable)")
+    t.add_argument("--launch-set", action="append", default=[], metavar="PLUGIN.PARAM=V",
+                   help="--seeds: override a param of one of the launch file's plugins, as `sojourn launch --set` "
+                   "(e.g. visual_odometry.vo.keyframes.min_tracked=120; repeatable; use a new OUTDIR: "
+                   "recorded seeds are reused)")
     t.add_argument("--for", dest="for_s", type=float, default=7200, metavar="SECONDS",
                    help="--seeds: stop a drive after this long")
     _common(t)
@@ -141,7 +145,8 @@ def _drive_seeds(a) -> list[tuple[str, str]]:
             folder.mkdir(parents=True, exist_ok=True)
             cmd = [sys.executable, "-m", "sojourn.core.cli", "launch", str(launch), "--for", str(a.for_s),
                    "--arg", f"seed={seed}", "--arg", f"slip_seed={seed + 1}", "--arg", f"out={recording}",
-                   "--arg", f"maps={folder / 'slam'}", *[x for arg in a.arg for x in ("--arg", arg)]]
+                   "--arg", f"maps={folder / 'slam'}", *[x for arg in a.arg for x in ("--arg", arg)],
+                   *[x for one in a.launch_set for x in ("--set", one)]]
             _say(f"seed {seed}: driving {launch.name} into {folder} (log: {folder / 'launch.log'})")
             t = time.monotonic()
             with open(folder / "launch.log", "w") as log:
