@@ -271,3 +271,29 @@ def test_a_turn_on_the_spot_on_a_slope_counts_in_full():
     h_end = gyro.heading                                           # the heading integrated since the start
     start_yaw = slope.as_euler("ZYX")[0]
     assert abs((h_end - (yaw_truth - start_yaw) + np.pi) % (2 * np.pi) - np.pi) < np.radians(0.2), np.degrees(h_end)
+
+
+def test_a_rover_shaken_by_rocks_keeps_its_vertical_and_heading():
+    """Turning on the spot on a 20° slope while the wheels climb a rock every second (0.1 s of a
+    0.5 g jolt in a seeded direction): the accelerometer reads the jolts as well as gravity, so a
+    vertical pulled hard towards it shakes (3.4° off and the turn 0.7° short with the former 1 s),
+    and the turn's yaw rate, which depends on the tilt on a slope, takes that in."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(7)
+    slope = Rotation.from_euler("y", np.radians(20.0))
+    gyro = GyroHeading(GyroConfig(bias_sigma=0))
+    rate, hz, t, worst, jolt = np.radians(25.0), 50, 0, 0.0, np.zeros(3)
+    for i in range(round(7.2 * hz) + 1):                             # 180° about the body's z
+        body = slope * Rotation.from_euler("z", rate * i / hz)
+        if i % hz == 0:
+            jolt = rng.normal(size=3)
+            jolt *= 0.5 * 3.71 / np.linalg.norm(jolt)
+        shake = jolt if i >= hz and i % hz < 5 else 0.0
+        assert gyro.add(t, (0, 0, rate if i else 0.0), body.inv().apply(np.array([0, 0, 3.71]) + shake))
+        up = body.inv().apply([0, 0, 1])
+        worst = max(worst, np.degrees(np.arccos(np.clip(gyro.up @ up, -1, 1))))
+        t += S // hz
+    yaw_truth = np.unwrap([0.0, body.as_euler("ZYX")[0]])[1] - slope.as_euler("ZYX")[0]
+    assert worst < 1.0
+    assert abs(np.degrees(math.remainder(gyro.heading - yaw_truth, math.tau))) < 0.2
