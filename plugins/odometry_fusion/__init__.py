@@ -70,6 +70,13 @@ def levelled(step: np.ndarray, roll: float, pitch: float) -> tuple[float, float]
     return cp * x + sp * z, y
 
 
+def _forward_left(a: Planar, b: Planar) -> tuple[float, float]:
+    """b's position in a's planar frame (forward, left)."""
+    c, s = math.cos(a[3]), math.sin(a[3])
+    dx, dy = b[1] - a[1], b[2] - a[2]
+    return c * dx + s * dy, -s * dx + c * dy
+
+
 class HeadingHistory:
     """The heading source's planar poses (and roll, pitch) over the last ``keep_ns``, by stamp."""
 
@@ -131,24 +138,21 @@ class HeadingDistanceFusion:
         if self.pose is None:   # starts where the heading source is, so both frames agree at first
             self.pose = heading
         else:
-            t0, x0, y0, _ = self.pose
-            if t - self.last[0] > self.max_gap_ns or not measured:
+            # The displacement since the previous sample, in a level frame yawed as the source's body there.
+            if measured and t - self.last[0] <= self.max_gap_ns:
+                if motion is not None and motion[0] == self.last[0]:
+                    fx, fy = levelled(motion[1], *self.history.tilt_at(self.last[0]))
+                else:
+                    fx, fy = _forward_left(self.last, sample)
+            else:                # a gap, or coasting: the heading source's own displacement
                 a = self.history.at(self.last[0]) if self.history.covers(self.last[0]) else self.history.poses[0]
-                source = (a, heading)
+                fx, fy = _forward_left(a, heading)
                 if measured:
                     self.gaps += 1
                 else:
                     self.coasted += 1
-            else:
-                source = (self.last, sample)
-            (_, ax, ay, ayaw), (_, bx, by, _) = source
-            # The displacement in the source's body frame at the earlier sample, turned by the heading there.
-            if source[0] is self.last and motion is not None and motion[0] == self.last[0]:
-                fx, fy = levelled(motion[1], *self.history.tilt_at(self.last[0]))
-            else:
-                c, s = math.cos(ayaw), math.sin(ayaw)
-                fx, fy = c * (bx - ax) + s * (by - ay), -s * (bx - ax) + c * (by - ay)
-            yaw0 = self.history.at(t0)[3] if self.history.covers(t0) else self.pose[3]
+            t0, x0, y0, yaw = self.pose
+            yaw0 = self.history.at(t0)[3] if self.history.covers(t0) else yaw
             c, s = math.cos(yaw0), math.sin(yaw0)
             self.pose = (t, x0 + c * fx - s * fy, y0 + s * fx + c * fy, heading[3])
         self.last = sample
