@@ -136,10 +136,10 @@ def test_the_table_over_seeds_gives_each_rows_spread(recording, tmp_path):
     assert sojourn("experiment", "table", "-o", str(out)).returncode == 1
 
 
-def test_the_seeds_drive_takes_the_launch_files_param_overrides(tmp_path):
+def test_the_seeds_drive_takes_the_launch_files_param_overrides(tmp_path, port):
     launch = tmp_path / "ticks.yaml"
     launch.write_text(
-        "name: ticks\nnamespace: ticks\nbus: {listen: ['tcp/127.0.0.1:7391']}\n"
+        f"name: ticks\nnamespace: ticks\nbus: {{listen: ['tcp/127.0.0.1:{port}']}}\n"
         "args: {seed: 0, slip_seed: 1, out: none.mcap, maps: none}\n"
         "plugins:\n"
         "  - {name: ticker, plugin: 'fixture_plugins:Ticker', params: {period_s: 5.0}}\n"
