@@ -205,8 +205,8 @@ def main() -> None:
         picture = Path(a.pictures) / f"bench_{name}.png" if a.pictures else None
         got = score(name, world, rec, a.speed, picture)
         sim_s = sum(r["time_s"] for r in got)
-        print(f"{name}: {len(got)} legs scored, {sim_s:.0f} s driven in {wall:.0f} s wall "
-              f"({sim_s / wall:.2f}× real time with start-up)", flush=True)
+        pace = "" if a.score_only else f" in {wall:.0f} s wall ({sim_s / wall:.2f}× real time with start-up)"
+        print(f"{name}: {len(got)} legs scored, {sim_s:.0f} s driven{pace}", flush=True)
         rows += got
     print()
     print(table(rows))
