@@ -14,11 +14,12 @@ Maimone et al. 2007).
   recorded IMU, the turns on the crater's 32° wall lost 6.5° that way and lose 0.5° now). The
   heading rate is the ZYX Euler yaw rate ψ̇ = (ω_y sin φ + ω_z cos φ) / cos θ, the yaw that a planar
   odometry carries. The accelerometer is trusted slowly (10 s): it sees the rover's bumps as well
-  as gravity, and with 1 s the filter's vertical shook by up to 3° as the wheels climbed rocks; on
-  the navigation benchmark's sparse drive (2026-12-22) one climb, the rover's attitude swinging by
-  28° in half a second, cost the heading 0.55°, and the prior's position 0.14 m across the track
-  by the next goal (replaying the three drives' IMU: the vertical's error at the 99th percentile
-  1.4–1.7° → 0.36–0.38°, that climb's heading loss 0.55° → 0.01°). (The rate about
+  as gravity, and with 1 s the filter's vertical shook by up to 3° over rocks and slopes; on the
+  navigation benchmark's sparse drive (2026-12-22) one turn on the spot on the crater's rim, roll
+  and pitch swinging by up to 20° within a second, cost the heading 0.55°, and the prior's
+  position 0.14 m across the track by the next goal (replaying the three drives' IMU: the
+  vertical's error at the 99th percentile 1.4–1.7° → 0.36–0.38°, that turn's heading loss
+  0.55° → 0.01°). (The rate about
   the vertical, ω · up, is the same while roll and pitch hold, but a turn on the spot on a slope
   turns about the slope's normal, roll and pitch trading as it goes, and ω · up gives cos(tilt) of
   it: 153° of 180° on a 32° slope; 28° lost in one turn on the crater's wall in the navigation
@@ -55,8 +56,9 @@ class GyroConfig(BaseModel):
                                                           "wanders), s")
     up_time_constant_s: float = Field(10.0, gt=0, description="how fast the accelerometer pulls the vertical (turned "
                                       "by the gyro between samples) towards its own, s: long, since the gyro turns "
-                                      "it all but exactly (a 1°/h bias tilts it by 0.003° over 10 s) while a wheel "
-                                      "climbing a rock shakes the accelerometer by up to 0.9 g (module docstring)")
+                                      "it all but exactly (a 1°/h bias tilts it by 0.003° over 10 s) while the rover's "
+                                      "bumps and swings on rough ground shake the accelerometer by up to 0.9 g "
+                                      "(module docstring)")
     history_s: float = Field(5.0, gt=0, description="IMU samples kept for interpolation, s")
     still_max_rate: float = Field(math.radians(0.2), gt=0, description="rad/s about the vertical: a rover whose "
                                   "wheels are stopped but whose gyro turns faster than this is sliding (on a "
