@@ -52,6 +52,7 @@ import time
 import uuid
 from typing import Any
 
+import sojourn.core  # noqa: E402,F401  (numpy's and OpenCV's SIMD kernels pinned before they load: core/simd.py)
 import numpy as np
 from pydantic_core import from_json
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import time
 
+import sojourn.core  # noqa: E402,F401  (numpy's and OpenCV's SIMD kernels pinned before they load: core/simd.py)
 import numpy as np
 
 from sojourn.core import codec

@@ -21,6 +21,7 @@ import hashlib
 import sys
 from dataclasses import dataclass, field
 
+import sojourn.core  # noqa: E402,F401  (numpy's and OpenCV's SIMD kernels pinned before they load: core/simd.py)
 import numpy as np
 
 from sojourn.core import codec

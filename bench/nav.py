@@ -29,6 +29,7 @@ import time
 import zlib
 from pathlib import Path
 
+import sojourn.core  # noqa: E402,F401  (numpy's and OpenCV's SIMD kernels pinned before they load: core/simd.py)
 import numpy as np
 from scipy import ndimage
 

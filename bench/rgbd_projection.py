@@ -17,6 +17,7 @@ import argparse
 import dataclasses
 import time
 
+import sojourn.core  # noqa: E402,F401  (numpy's and OpenCV's SIMD kernels pinned before they load: core/simd.py)
 import numpy as np
 
 from sojourn.core.transforms import RigidTransform

@@ -20,6 +20,7 @@ import argparse
 import sys
 from pathlib import Path
 
+import sojourn.core  # noqa: E402,F401  (numpy's and OpenCV's SIMD kernels pinned before they load: core/simd.py)
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]

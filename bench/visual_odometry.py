@@ -30,6 +30,7 @@ import sys
 import time
 from pathlib import Path
 
+import sojourn.core  # noqa: E402,F401  (numpy's and OpenCV's SIMD kernels pinned before they load: core/simd.py)
 import numpy as np
 import yaml
 

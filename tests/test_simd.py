@@ -86,3 +86,25 @@ def test_pin_leaves_a_users_choice_and_the_native_switch_alone(monkeypatch):
     monkeypatch.delenv(simd.OPENCV)
     monkeypatch.setenv(simd.NATIVE, "1")
     assert simd.pin() == {} and simd.OPENCV not in os.environ
+
+
+def test_every_benchmark_pins_the_kernels_before_numpy_or_opencv_load():
+    """A bench script that imports numpy before sojourn runs the native kernels in-process, and its
+    figures then differ from machine to machine in their last bits (the office loop's seed 1 with
+    `odometry_scale.memory=60`: 0.747 m against 0.037 pinned)."""
+    import ast
+    from pathlib import Path
+
+    heavy = {"numpy", "cv2", "open3d", "scipy"}
+    late = []
+    for script in sorted((Path(__file__).resolve().parents[1] / "bench").glob("*.py")):
+        for node in ast.parse(script.read_text()).body:       # the module's own, top-level imports
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            roots = {n.split(".")[0] for n in names}
+            if "sojourn" in roots:
+                break
+            if roots & heavy:
+                late.append(f"{script.name}: {', '.join(sorted(roots & heavy))}")
+                break
+    assert not late, late
