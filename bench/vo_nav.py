@@ -36,11 +36,11 @@ from vo_light import segment_scales  # noqa: E402
 from vo_scale import distance_scale  # noqa: E402
 
 def navigation_setting() -> dict:
-    """The visual odometry's settings in launch/navigate.yaml, read from the file (not a copy)."""
-    import yaml
+    """The visual odometry's settings in launch/navigate.yaml, as the launcher reads them (not a copy)."""
+    from sojourn.core.launch import load_launch
 
-    launch = yaml.safe_load((ROOT / "launch" / "navigate.yaml").read_text())
-    return next(p for p in launch["plugins"] if p["plugin"] == "visual_odometry")["params"]["vo"]
+    return next(p for p in load_launch(ROOT / "launch" / "navigate.yaml").spec.plugins
+                if p.plugin == "visual_odometry").params["vo"]
 
 
 class Drive:

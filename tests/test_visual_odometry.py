@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from conftest import Collector, launched, wait_for
 from sojourn.core import codec
@@ -128,9 +127,10 @@ def test_motion_is_estimated_along_known_paths(world, path, n, max_error_m, max_
 
 def navigation_setting() -> VoConfig:
     """The visual odometry's settings in launch/navigate.yaml (the SLAM's distance there)."""
-    launch = yaml.safe_load((Path(__file__).resolve().parents[1] / "launch" / "navigate.yaml").read_text())
-    node = next(p for p in launch["plugins"] if p["plugin"] == "visual_odometry")
-    return VoConfig.model_validate(node["params"]["vo"])
+    from sojourn.core.launch import load_launch
+
+    launch = load_launch(Path(__file__).resolve().parents[1] / "launch" / "navigate.yaml")
+    return VoConfig.model_validate(next(p for p in launch.spec.plugins if p.plugin == "visual_odometry").params["vo"])
 
 
 @pytest.mark.parametrize("path, n, max_error_m, max_yaw_deg", [

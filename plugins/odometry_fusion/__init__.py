@@ -100,7 +100,7 @@ class HeadingHistory:
 
     def tilt_at(self, stamp: int) -> tuple[float, float]:
         """(roll, pitch) of the last sample at or before ``stamp`` (the first sample's before it)."""
-        return self.tilts[max(0, min(bisect_right(self.stamps, stamp) - 1, len(self.stamps) - 1))]
+        return self.tilts[max(0, bisect_right(self.stamps, stamp) - 1)]
 
     def covers(self, stamp: int) -> bool:
         return bool(self.stamps) and self.stamps[0] <= stamp <= self.stamps[-1]
