@@ -31,6 +31,7 @@ from planar_world import office_slam  # noqa: E402
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--first-seed", type=int, default=0, help="seeds FIRST..FIRST+N-1")
     ap.add_argument("--bias", type=float, default=0.3, help="odometry heading drift, degrees per m")
     ap.add_argument("--scale", type=float, default=1.03, help="odometry distance scale")
     ap.add_argument("--config", metavar="YAML", help="SLAM settings file (e.g. plugins/slam/indoor.yaml)")
@@ -42,7 +43,7 @@ def main() -> int:
     print(f"office loop 102 m, odometry {a.bias}°/m heading drift, scale {a.scale}; settings {settings or 'defaults'}")
     print(f"{'seed':>4} {'loops':>6} {'nodes':>6} {'start-frame mean':>17} {'max':>7} {'SE(2)-fit mean':>15} "
           f"{'wall dev':>9} {'heading end':>12} {'time s':>7}")
-    rows = [office_slam(config, seed, a.bias, a.scale) for seed in range(a.seeds)]
+    rows = [office_slam(config, seed, a.bias, a.scale) for seed in range(a.first_seed, a.first_seed + a.seeds)]
     for r in rows:
         print(f"{r['seed']:4d} {r['loops']:6d} {r['nodes']:6d} {r['mean']:17.3f} {r['max']:7.3f} {r['aligned']:15.3f} "
               f"{r['wall']:9.3f} {r['heading_end']:11.2f}° {r['time']:7.1f}")

@@ -574,6 +574,31 @@ def test_a_biased_odometry_round_an_office_loop_keeps_the_walls_straight():
     assert row["mean"] < 0.08 and row["aligned"] < 0.05, row
 
 
+def test_the_lines_hold_the_heading_round_a_corner_where_the_scan_sees_mostly_what_its_submap_has_not():
+    # Nearing the first corridor's end the scans see round the corner, which their submap has not
+    # seen: 14–45 % of their points meet a line. The lines must still make those matches, or the
+    # grid's refinement (whose heading is the odometry's, drifting 0.3°/m) turns the local chain:
+    # 0.76° on this seed with the lines required at half the points, 0.1° now.
+    from pathlib import Path
+
+    from sojourn.plugins.slam.cli import load_config
+
+    indoor = load_config(str(Path(__file__).parents[1] / "plugins/slam/indoor.yaml"), [])
+    world, path, truth, _ = office_loop(4)
+    odom = drifting_odometry(truth, math.radians(0.3), 1.03)
+    rng = np.random.default_rng(4)
+    slam = Slam2D(indoor)
+    heading_error = []
+    for i in range(900):                                   # round the first corner, at scans 740–800
+        ranges = scan_at(world, path[i], rng, mount=MOUNT, sigma=0.01, max_range=30.0)
+        if slam.add_scan(i * STEP_NS, Scan.from_ranges(ranges, BEAMS, indoor.scan, MOUNT), odom[i]).added:
+            heading_error.append(math.remainder(slam.nodes[-1].local[2] - truth[i, 2], math.tau))
+    slam.finish()
+    assert math.degrees(abs(math.remainder(odom[899, 2] - truth[899, 2], math.tau))) > 10
+    assert math.degrees(np.abs(heading_error).max()) < 0.25, np.degrees(heading_error)
+    assert slam.stats.line_refinements > 0.95 * slam.stats.matched, slam.stats
+
+
 def _truth_submap_and_next_scan(at: int, scans: int, every: int = 4, grid: GridConfig | None = None, skip: int = 0):
     """``scans`` scans along office()'s corridor inserted into one submap (``grid``) at their true
     poses (a scan every ``every`` poses from pose ``at``), and the next scan (``skip`` poses

@@ -48,9 +48,14 @@ class LineMatchConfig(Settings):
     voxel: float = Field(0.025, gt=0, description="m: the submap's points are kept one per cell of this size "
                          "(their mean), so a line's neighbours span a few cm, not one return's repeats")
     iterations: int = Field(15, ge=1, description="Gauss–Newton steps at most")
-    min_matched: float = Field(0.5, ge=0, le=1, description="fraction of the scan's points that must match a line: "
+    min_matched: float = Field(0.2, ge=0, le=1, description="fraction of the scan's points that must match a line: "
                                "fewer (rocks, rough ground, a place the submap saw from elsewhere) and the grid's "
-                               "refinement stands")
+                               "refinement stands. Low, because a scan nearing a corridor's end or a corner sees "
+                               "mostly what its submap has not: on the office loop 14–45 % of its points meet a "
+                               "line there, and the points that do are the walls that pin the heading. At 0.5 the "
+                               "grid's refinement (σθ ≈ 1°, its heading the odometry's) took those scans and the "
+                               "chain turned by up to 0.8° at a corner; 0.1–0.25 give the same result to 2 mm "
+                               "(bench/slam_bending.py)")
     max_shift: float = Field(0.10, gt=0, description="m: the lines decide the last centimetres; a line match this "
                              "far from the grid's is a different optimum (a wrong association), and the grid's stands")
     max_turn: float = Field(0.035, gt=0, description="rad (2°): … and this much in heading")
