@@ -87,6 +87,23 @@ def test_every_combination_runs_and_the_slam_beats_the_odometer(recording):
     assert "| LiDAR and visual odometry |" in md and "0.2348" in md and "4.0421" in md   # the thesis beside
 
 
+def test_the_runs_on_one_odometry_take_that_odometrys_settings(recording):
+    # The visual odometry's rows run with its own SLAM settings (plugins/slam/visual_odometry.yaml:
+    # its factor beside each match's); the others' are left as they were.
+    from sojourn.plugins.slam.cli import load_config
+
+    streams = derive(recording)
+    plain = {r.name: r.report.norm.mean for r in table_rows(streams, SlamConfig())}
+    beside = load_config("visual_odometry", [])
+    assert beside.pose_graph.odometry_beside_matches and not SlamConfig().pose_graph.odometry_beside_matches
+    chosen = {r.name: r.report.norm.mean for r in table_rows(streams, SlamConfig(), per_odometry={"visual": beside})}
+    for name, mean in chosen.items():
+        if "visual" in name and name != "Visual odometry":
+            assert mean != plain[name], name
+        else:
+            assert mean == plain[name], name
+
+
 def test_the_sweep_fills_its_grid_and_picks_the_least_mean_plus_sigma(recording):
     streams = derive(recording)
     values = sweep(streams, "lidar", "wheel", [0.5, 1.0], [3.0], SlamConfig())
@@ -108,8 +125,11 @@ def test_experiment_table_command_writes_the_tables_and_plots(recording, tmp_pat
     results = json.loads((out / "results.json").read_text())
     assert {x["combination"] for x in results} >= {"LiDAR and odometer", "Odometer", "Visual odometry"}
     assert (out / "lidar_and_odometer_trajectory.png").stat().st_size > 10_000
+    assert "the visual odometry's runs over them `visual_odometry`" in table       # the settings each row ran with
     bad = sojourn("experiment", "table", str(recording), "-o", str(out), "--set", "loop_closure.radius=3")
     assert bad.returncode == 1 and "loop_closure.radius" in bad.stdout
+    bad = sojourn("experiment", "table", str(recording), "-o", str(out), "--odometry-config", "gyro=indoor")
+    assert bad.returncode == 1 and "--odometry-config 'gyro=indoor'" in bad.stdout
 
 
 def test_the_table_over_seeds_gives_each_rows_spread(recording, tmp_path):

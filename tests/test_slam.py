@@ -288,6 +288,24 @@ def test_slam_plugin_maps_live_and_publishes_pose_path_and_map_to_odom(tmp_path,
     assert len(np.loadtxt(saved / "trajectory.tum")) >= 10
 
 
+def test_an_odometry_beside_the_matches_pulls_the_graph_towards_it_only_when_asked():
+    # Off (the default), a matched step's factor is the match's alone and the scans undo the
+    # odometry's drifting heading; on (visual_odometry.yaml), the odometry's factor goes in beside
+    # it, one more factor per matched step, and the solution leans part of the way to the odometry.
+    no_loops = {"loop_closure": {"enabled": False}}
+    runs = {}
+    for beside in (False, True):
+        config = SlamConfig.model_validate({**no_loops, "pose_graph": {"odometry_beside_matches": beside}})
+        slam, truth, odom, _, at = drive(config, n=200, laps=0.5, heading_bias=0.03)
+        _, poses = slam.trajectory()
+        heading = lambda p, t: abs(math.remainder(p[2] - t[2], math.tau))     # noqa: E731
+        runs[beside] = (heading(poses[-1], at[-1]), slam.graph.isam.getFactorsUnsafe().size(), slam.stats.matched)
+    odometry_error = abs(math.remainder(odom[-1, 2] - truth[-1, 2], math.tau))
+    (off, off_factors, matched), (on, on_factors, _) = runs[False], runs[True]
+    assert off < 0.2 * odometry_error and off < on < odometry_error, (off, on, odometry_error)
+    assert on_factors - off_factors == matched > 50, runs
+
+
 def test_refining_towards_an_exact_heading_keeps_it_where_matches_are_poor():
     """Sparse, noisy returns (a rock field seen by a 2D LiDAR, not a corridor) with an odometry whose
     heading is exact (a gyro's) but whose distance is 2 % long: refined towards the search's pose the
@@ -569,9 +587,11 @@ def test_a_biased_odometry_round_an_office_loop_keeps_the_walls_straight():
     assert np.hypot(*(odom[-1, :2] - truth[-1, :2])) > 5.0
     assert row["loops"] >= 1
     # With the building settings (indoor.yaml: the lines refine the matches, and teach the scale):
-    # 0.017 m, 0.044 m and 0.026 m here (2026-12-21); the defaults (the grid alone) 0.030, 0.149, 0.058 m.
-    assert row["wall"] < 0.025, row
-    assert row["mean"] < 0.08 and row["aligned"] < 0.05, row
+    # walls 0.005 m, start-frame 0.017 m, SE(2)-fitted 0.014 m here (2026-12-23; with the lines
+    # required at half the scan's points 0.017, 0.039, 0.021 m); the defaults (the grid alone) 0.030,
+    # 0.149, 0.058 m.
+    assert row["wall"] < 0.02, row
+    assert row["mean"] < 0.035 and row["aligned"] < 0.03, row
 
 
 def test_the_lines_hold_the_heading_round_a_corner_where_the_scan_sees_mostly_what_its_submap_has_not():

@@ -57,6 +57,24 @@ def register(subparsers) -> None:
 def _common(p) -> None:
     p.add_argument("--config", metavar="YAML", help="SLAM settings file (the slam plugin's `slam` params)")
     p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="override one SLAM setting")
+    p.add_argument("--odometry-config", action="append", default=[], metavar="ODOM=YAML",
+                   help="SLAM settings for the runs on one odometry (wheel, visual), over --config and under "
+                   f"--set (repeatable; default: {', '.join(f'{k}={v}' for k, v in ODOMETRY_CONFIGS.items())}, "
+                   "plugins/slam/visual_odometry.yaml; ODOM=none: --config's alone)")
+
+
+#: The SLAM settings each odometry's runs take over --config (docs/results.md: why).
+ODOMETRY_CONFIGS = {"visual": "visual_odometry"}
+
+
+def _odometry_configs(a) -> dict[str, str]:
+    chosen = dict(ODOMETRY_CONFIGS)
+    for one in a.odometry_config:
+        odom, sep, file = one.partition("=")
+        if not sep or odom not in ("wheel", "visual") or not file:
+            raise ValueError(f"--odometry-config {one!r}: give ODOM=YAML, ODOM one of wheel, visual")
+        chosen[odom] = file
+    return {odom: file for odom, file in chosen.items() if file != "none"}
 
 
 def _say(line: str) -> None:
@@ -68,6 +86,7 @@ def _setup(a, recording: str, out: str | Path):
     from sojourn.plugins.slam.cli import load_config
 
     config = load_config(a.config, a.set)
+    per_odometry = {odom: load_config([a.config, file], a.set) for odom, file in _odometry_configs(a).items()}
     t = time.monotonic()
     _say(f"reading {recording} (every input is derived in one pass)")
     streams = derive(recording, config, progress=_say)
@@ -76,7 +95,7 @@ def _setup(a, recording: str, out: str | Path):
     _say(f"inputs ready in {time.monotonic() - t:.0f} s")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    return config, streams, out
+    return config, per_odometry, streams, out
 
 
 def cmd_table(a: argparse.Namespace) -> int:
@@ -162,13 +181,16 @@ def _one_table(a, recording: str, output: str | Path, command: str) -> list:
 
     from sojourn.plugins.evaluator import Trajectory
     from sojourn.plugins.evaluator import plot as plots
-    from sojourn.plugins.evaluator.experiments import axes_markdown, table_markdown, table_rows
+    from sojourn.plugins.evaluator.experiments import ODOM_NAMES, axes_markdown, table_markdown, table_rows
     from sojourn.plugins.evaluator.occupancy_map import GridMap
 
-    config, streams, out = _setup(a, recording, output)
-    rows = table_rows(streams, config, progress=_say)
+    config, per_odometry, streams, out = _setup(a, recording, output)
+    rows = table_rows(streams, config, progress=_say, per_odometry=per_odometry)
+    settings = [f"the {ODOM_NAMES[o]}'s runs over them `{f}`" for o, f in _odometry_configs(a).items()]
     md = ["# Position error of every combination", "", f"`{command}`", "", f"- recording `{recording}`",
-          *[f"- {n}" for n in streams.notes], "",
+          *[f"- {n}" for n in streams.notes],
+          f"- SLAM settings: {a.config or 'the defaults'}{''.join(f', {x}' for x in a.set)}"
+          f"{'; ' if settings else ''}{'; '.join(settings)}", "",
           table_markdown(rows), "", "Improvement: the odometry's x̄ and σ minus the SLAM's (thesis Table 7.10). "
           "Each trajectory from its own start, no fitting (`anchor=estimate`).", ""]
     for r in rows:
@@ -201,7 +223,8 @@ def cmd_sweep(a: argparse.Namespace) -> int:
     thresholds = a.thresholds or list(np.linspace(0.45, 0.70, 4).round(4))
     radii = a.radii or list(np.linspace(1.0, 7.0, 4) if a.scan == "lidar" else np.linspace(2.5, 10.0, 4))
     try:
-        config, streams, out = _setup(a, a.recording, a.output)
+        config, per_odometry, streams, out = _setup(a, a.recording, a.output)
+        config = per_odometry.get(a.odom, config)
         if a.scan not in streams.scans or a.odom not in streams.odometry:
             raise ValueError(f"the recording gives no {a.scan} scans or no {a.odom} odometry")
 

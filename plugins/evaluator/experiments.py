@@ -250,13 +250,17 @@ class Row:
         return f"{SCAN_NAMES[self.scan]} and {odom}" if self.scan else odom[0].upper() + odom[1:]
 
 
-def table_rows(streams: Streams, config: SlamConfig, progress: Callable[[str], None] | None = None) -> list[Row]:
+def table_rows(streams: Streams, config: SlamConfig, progress: Callable[[str], None] | None = None,
+               per_odometry: dict[str, SlamConfig] | None = None) -> list[Row]:
+    """Every combination's row; the SLAM runs on an odometry in ``per_odometry`` take its settings."""
+    per_odometry = per_odometry or {}
     rows = []
     for odom in streams.odometry:
         rows.append(Row(None, odom, evaluate(streams.truth, planar_trajectory(streams.odometry[odom], odom),
                                              anchor="estimate")))
     jobs = [(scan, odom) for scan in streams.scans for odom in streams.odometry]
-    for (scan, odom), (est, info) in zip(jobs, _parallel(_slam_job, [(streams, s, o, config) for s, o in jobs])):
+    for (scan, odom), (est, info) in zip(jobs, _parallel(_slam_job, [(streams, s, o, per_odometry.get(o, config))
+                                                                       for s, o in jobs])):
         rows.append(Row(scan, odom, evaluate(streams.truth, est, anchor="estimate"), info))
         if progress:
             progress(f"{rows[-1].name}: mean ‖P_err‖ {rows[-1].report.norm.mean:.3f} m")

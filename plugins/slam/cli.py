@@ -34,9 +34,9 @@ def register(sub) -> None:
     q.set_defaults(func=cmd_slam_relations)
 
 
-def load_config(config_file: str | None, overrides: list[str]):
-    """SlamConfig from a YAML file and dotted ``a.b=v`` overrides (values parsed as YAML); errors
-    name the file, line and field."""
+def load_config(config_file: str | list[str | None] | None, overrides: list[str]):
+    """SlamConfig from a YAML file (or several, each later one's settings over the earlier ones')
+    and dotted ``a.b=v`` overrides (values parsed as YAML); errors name the file, line and field."""
     from pathlib import Path
 
     from pydantic import ValidationError
@@ -47,12 +47,15 @@ def load_config(config_file: str | None, overrides: list[str]):
 
     positions = Positions()
     data: dict = {}
-    if config_file and "/" not in config_file and not Path(config_file).exists():
-        preset = Path(__file__).parent / f"{config_file}.yaml"      # a shipped preset by name: `--config indoor`
-        config_file = str(preset) if preset.exists() else config_file
-    if config_file:
-        data, locs = load_yaml(Path(config_file), "SLAM settings")
-        positions.add(Path(config_file), locs)
+    for name in config_file if isinstance(config_file, list) else [config_file]:
+        if not name:
+            continue
+        if "/" not in name and not Path(name).exists():
+            preset = Path(__file__).parent / f"{name}.yaml"      # a shipped preset by name: `--config indoor`
+            name = str(preset) if preset.exists() else name
+        more, locs = load_yaml(Path(name), "SLAM settings")
+        positions.add(Path(name), locs)
+        _merge(data, more)
     try:
         apply_assignments(data, overrides)
         return SlamConfig.model_validate(data)
@@ -60,6 +63,14 @@ def load_config(config_file: str | None, overrides: list[str]):
         raise ConfigError(positions.errors(e)) from None
     except ValueError as e:
         raise ConfigError(f"--set: {e}") from None
+
+
+def _merge(into: dict, more: dict) -> None:
+    for key, value in more.items():
+        if isinstance(value, dict) and isinstance(into.get(key), dict):
+            _merge(into[key], value)
+        else:
+            into[key] = value
 
 
 def cmd_slam_run(a: argparse.Namespace) -> int:

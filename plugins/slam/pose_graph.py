@@ -25,6 +25,11 @@ class PoseGraphConfig(Settings):
                                            "fraction of the turn between scans")
     odometry_drift_sigma: float = Field(0.02, gt=0, description="σ of heading per m driven, rad/m")
     odometry_min_sigma: float = Field(0.01, gt=0, description="σ floor of an odometry step in x, y (m) and θ (rad)")
+    odometry_beside_matches: bool = Field(False, description="put the odometry's factor between matched scans too, "
+                                          "beside the match's (Cartographer's odometry constraints): for an odometry "
+                                          "whose errors over a step are small and do not add up in one direction, as a "
+                                          "visual odometry's (plugins/slam/visual_odometry.yaml). Off by default: a "
+                                          "wheel odometry's heading drifts with its slip, and the match alone is better")
     loop_loss_scale: float = Field(1.0, gt=0, description="Cauchy loss scale of loop closures, in σ: residuals "
                                    "beyond it pull less and less")
     relinearize_threshold: float = Field(0.01, gt=0, description="iSAM2: relinearise a variable that moved this much")

@@ -6,7 +6,8 @@
     the prior; correlative search, Gauss–Newton refinement against the older active submap, and
     with ``refine_with: lines`` a last point-to-line step against its returns, lines.py) → the
     odometry's scale updated from the match (odometry_scale.py) → pose-graph node (the matcher's
-    factor; the odometry's for a scan that could not be matched) → submap insertion → loop
+    factor; the odometry's for a scan that could not be matched, or beside the match's with
+    ``pose_graph.odometry_beside_matches``) → submap insertion → loop
     closure (started on the search thread: branch and bound against the nearest finished
     submaps, checks against ambiguity, refinement; folded in ``latency`` scans later: checks
     against disagreement, robust factor, re-solve, removal of closures that still disagree)
@@ -212,10 +213,14 @@ class Slam2D:
             prev = len(self.nodes) - 1
             step = between(self.nodes[prev].local, local)
             i = self.graph.add_node(compose(self.graph.pose(prev), step))
-            # A match already weighed the odometry (its prior), so the odometry factor stands in
-            # only for scans that could not be matched: adding both would count it twice.
+            # The match has weighed the odometry through its prior, weakly (the search's penalty),
+            # so by default the odometry's factor stands in only for scans that could not be
+            # matched; an odometry better than the matches over a step goes in beside them.
             if cov is not None:
                 self.graph.add_between(prev, i, step, _in_frame(cov, local[2]))
+                if delta is not None and c.pose_graph.odometry_beside_matches:
+                    scaled = self.odometry_scale.scaled(delta)
+                    self.graph.add_between(prev, i, scaled, self.graph.odometry_covariance(scaled))
             elif delta is not None:
                 delta = self.odometry_scale.scaled(delta)
                 self.graph.add_between(prev, i, delta, self.graph.odometry_covariance(delta))
