@@ -41,6 +41,14 @@ plugins:
     plugin: slam
     # The prior is the visual odometry's topic; map -> odom goes on TF to the wheels' odom, the
     # parent of base_link there, so the tree is map -> odom -> base_link (REP-105).
-    params: {odometry: topic, odom_frame: visual_odom, tf_odom_frame: odom, save_to: "${maps}"}
+    params:
+      odometry: topic
+      odom_frame: visual_odom
+      tf_odom_frame: odom
+      save_to: "${maps}"
+      # The visual odometry's step goes in beside each match's (plugins/slam/visual_odometry.yaml,
+      # what `sojourn experiment table` runs its rows with): its heading errs by hundredths of a
+      # degree a second and not one way, as the wheels' does (docs/results.md).
+      slam: {pose_graph: {odometry_beside_matches: true}}
     # scan: the LiDAR's (rover/scan); its outputs under slam/ (the follower's plan is on `path`)
     remap: {odom: stereo/odom, map: slam/map, map_binary: slam/map_binary, pose: slam/pose, path: slam/path}

@@ -304,6 +304,12 @@ def test_an_odometry_beside_the_matches_pulls_the_graph_towards_it_only_when_ask
     (off, off_factors, matched), (on, on_factors, _) = runs[False], runs[True]
     assert off < 0.2 * odometry_error and off < on < odometry_error, (off, on, odometry_error)
     assert on_factors - off_factors == matched > 50, runs
+    # The shipped presets layer: each later file's settings over the earlier's, --set over both.
+    from sojourn.plugins.slam.cli import load_config
+
+    both = load_config(["indoor", "visual_odometry"], ["local.lines.min_matched=0.3"])
+    assert both.local.refine_with == "lines" and both.pose_graph.odometry_beside_matches
+    assert both.local.lines.min_matched == 0.3 and both.local.lines.neighbours == 6
 
 
 def test_refining_towards_an_exact_heading_keeps_it_where_matches_are_poor():

@@ -55,7 +55,9 @@ def register(subparsers) -> None:
 
 
 def _common(p) -> None:
-    p.add_argument("--config", metavar="YAML", help="SLAM settings file (the slam plugin's `slam` params)")
+    p.add_argument("--config", action="append", default=[], metavar="YAML",
+                   help="SLAM settings file (the slam plugin's `slam` params) or a shipped preset by name (indoor, "
+                   "visual_odometry); repeatable, a later file's settings over an earlier's")
     p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="override one SLAM setting")
     p.add_argument("--odometry-config", action="append", default=[], metavar="ODOM=YAML",
                    help="SLAM settings for the runs on one odometry (wheel, visual), over --config and under "
@@ -86,7 +88,7 @@ def _setup(a, recording: str, out: str | Path):
     from sojourn.plugins.slam.cli import load_config
 
     config = load_config(a.config, a.set)
-    per_odometry = {odom: load_config([a.config, file], a.set) for odom, file in _odometry_configs(a).items()}
+    per_odometry = {odom: load_config([*a.config, file], a.set) for odom, file in _odometry_configs(a).items()}
     t = time.monotonic()
     _say(f"reading {recording} (every input is derived in one pass)")
     streams = derive(recording, config, progress=_say)
@@ -189,7 +191,7 @@ def _one_table(a, recording: str, output: str | Path, command: str) -> list:
     settings = [f"the {ODOM_NAMES[o]}'s runs over them `{f}`" for o, f in _odometry_configs(a).items()]
     md = ["# Position error of every combination", "", f"`{command}`", "", f"- recording `{recording}`",
           *[f"- {n}" for n in streams.notes],
-          f"- SLAM settings: {a.config or 'the defaults'}{''.join(f', {x}' for x in a.set)}"
+          f"- SLAM settings: {', '.join(a.config) or 'the defaults'}{''.join(f', {x}' for x in a.set)}"
           f"{'; ' if settings else ''}{'; '.join(settings)}", "",
           table_markdown(rows), "", "Improvement: the odometry's x̄ and σ minus the SLAM's (thesis Table 7.10). "
           "Each trajectory from its own start, no fitting (`anchor=estimate`).", ""]

@@ -19,8 +19,10 @@ def register(sub) -> None:
                    "also /tf, read for odom → base_link")
     r.add_argument("--truth", metavar="KEY", help="ground-truth Odometry topic drawn on map.png "
                    "(default: */ground_truth if recorded)")
-    r.add_argument("--config", metavar="YAML", help="SLAM settings file (the `slam` params of the plugin), or a "
-                   "shipped preset by name: `indoor` (plugins/slam/indoor.yaml, for buildings)")
+    r.add_argument("--config", action="append", default=[], metavar="YAML",
+                   help="SLAM settings file (the `slam` params of the plugin), or a shipped preset by name: `indoor` "
+                   "(plugins/slam/indoor.yaml, for buildings), `visual_odometry` (for an odometry better than a match "
+                   "over a step); repeatable, a later file's settings over an earlier's")
     r.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                    help="override one setting, e.g. loop_closure.threshold=0.6 (repeatable)")
     r.set_defaults(func=cmd_slam_run)
