@@ -292,15 +292,18 @@ def test_an_odometry_beside_the_matches_pulls_the_graph_towards_it_only_when_ask
     # Off (the default), a matched step's factor is the match's alone and the scans undo the
     # odometry's drifting heading; on (visual_odometry.yaml), the odometry's factor goes in beside
     # it, one more factor per matched step, and the solution leans part of the way to the odometry.
-    no_loops = {"loop_closure": {"enabled": False}}
+    def heading_error(p, t):
+        return abs(math.remainder(p[2] - t[2], math.tau))
+
     runs = {}
     for beside in (False, True):
-        config = SlamConfig.model_validate({**no_loops, "pose_graph": {"odometry_beside_matches": beside}})
+        config = SlamConfig.model_validate({"loop_closure": {"enabled": False},
+                                            "pose_graph": {"odometry_beside_matches": beside}})
         slam, truth, odom, _, at = drive(config, n=200, laps=0.5, heading_bias=0.03)
         _, poses = slam.trajectory()
-        heading = lambda p, t: abs(math.remainder(p[2] - t[2], math.tau))     # noqa: E731
-        runs[beside] = (heading(poses[-1], at[-1]), slam.graph.isam.getFactorsUnsafe().size(), slam.stats.matched)
-    odometry_error = abs(math.remainder(odom[-1, 2] - truth[-1, 2], math.tau))
+        runs[beside] = (heading_error(poses[-1], at[-1]), slam.graph.isam.getFactorsUnsafe().size(),
+                        slam.stats.matched)
+    odometry_error = heading_error(odom[-1], truth[-1])
     (off, off_factors, matched), (on, on_factors, _) = runs[False], runs[True]
     assert off < 0.2 * odometry_error and off < on < odometry_error, (off, on, odometry_error)
     assert on_factors - off_factors == matched > 50, runs
