@@ -177,7 +177,8 @@ def write_carmen(path, n: int = 520, seed: int = 1, bad_line: bool = False) -> n
     return truth
 
 
-@pytest.mark.parametrize("settings", [[], ["--config", "plugins/slam/indoor.yaml"], ["--config", "indoor"]])
+@pytest.mark.parametrize("settings", [[], ["--config", "plugins/slam/indoor.yaml"], ["--config", "indoor"],
+                                      ["--config", "indoor", "--config", "visual_odometry"]])
 def test_slam_run_on_a_carmen_log_writes_trajectory_and_map(tmp_path, settings):
     from pathlib import Path
 
@@ -197,10 +198,21 @@ def test_slam_run_on_a_carmen_log_writes_trajectory_and_map(tmp_path, settings):
     assert rows.shape == (summary["scans_added"], 8)
     stamps = np.rint((rows[:, 0] - 1000.0) / 0.1).astype(int)
     err = np.hypot(*(rows[:, 1:3] - truth[stamps, :2]).T)
-    assert err.mean() < 0.08, err.mean()
+    if "visual_odometry" in settings:
+        # This log's odometry is a wheel odometer's, its heading drifting one way: put beside the
+        # matches (the visual odometry's preset) it drags them along, as docs/results.md says.
+        assert err.mean() > 0.3, err.mean()
+    else:
+        assert err.mean() < 0.08, err.mean()
     occ, res, origin = read_map(out / "map.yaml")
     assert res == 0.05 and occ.shape == tuple(summary["map_cells"])
     assert (out / "map.png").stat().st_size > 10_000
+    # settings.yaml holds what ran, the presets folded in, and reads back as the same settings.
+    from sojourn.plugins.slam.cli import load_config
+
+    ran = load_config(str(out / "settings.yaml"), [])
+    assert ran == load_config([x for x in settings if x != "--config"], [])
+    assert ran.pose_graph.odometry_beside_matches == ("visual_odometry" in settings)
 
 
 def test_slam_run_names_a_malformed_carmen_line_and_a_bad_setting(tmp_path):

@@ -2,7 +2,8 @@
 
 Writes into the output folder: ``trajectory.tum`` (the optimised pose of every scan added),
 ``map.pgm`` + ``map.yaml`` (map_server format), ``map.png`` (the map with the trajectory, and the
-ground truth where the recording has one), and ``summary.yaml`` (counts and timings).
+ground truth where the recording has one), ``summary.yaml`` (counts and timings) and
+``settings.yaml`` (every setting the run used).
 """
 
 from __future__ import annotations
@@ -81,6 +82,8 @@ def run(path: str | Path, outdir: str | Path, config: SlamConfig | None = None, 
                "slam_s": round(slam_s, 3), "real_time_factor": round(duration / wall, 2) if wall else None,
                **stats, "map_cells": list(grid.shape), "map_resolution": grid.res}
     (outdir / "summary.yaml").write_text(yaml.safe_dump(summary, sort_keys=False))
+    # Every setting the run used, presets and --set folded in: `--config OUTDIR/settings.yaml` repeats it.
+    (outdir / "settings.yaml").write_text(yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False))
     return summary
 
 
