@@ -114,6 +114,22 @@ def test_the_sweep_fills_its_grid_and_picks_the_least_mean_plus_sigma(recording)
     assert best == (0.5, 3.0) and "threshold 0.5" in text and "radius 3 m" in text
 
 
+def test_experiment_sweep_command_runs_the_odometrys_own_settings(recording, tmp_path):
+    # `sojourn experiment sweep --odom visual` searches with the visual odometry's settings, as the
+    # table's rows on it run (plugins/slam/visual_odometry.yaml).
+    from sojourn.plugins.slam.cli import load_config
+
+    out = tmp_path / "sweep"
+    r = sojourn("experiment", "sweep", str(recording), "--scan", "lidar", "--odom", "visual", "--thresholds", "0.5",
+                "--radii", "3", "-o", str(out), timeout=300)
+    assert r.returncode == 0, r.stdout
+    got = json.loads((out / "sweep.json").read_text())
+    streams = derive(recording)
+    own = sweep(streams, "lidar", "visual", [0.5], [3.0], load_config("visual_odometry", []))
+    plain = sweep(streams, "lidar", "visual", [0.5], [3.0], SlamConfig())
+    assert got["mean"][0][0] == pytest.approx(own[0, 0, 0], abs=1e-9) and own[0, 0, 0] != plain[0, 0, 0]
+
+
 def test_experiment_table_command_writes_the_tables_and_plots(recording, tmp_path):
     out = tmp_path / "out"
     r = sojourn("experiment", "table", str(recording), "-o", str(out), timeout=300)
