@@ -206,7 +206,34 @@ def host_name() -> str:
 
 
 def free_port() -> int:
-    """A currently free loopback TCP port (for tests that run side by side)."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    """A currently free loopback TCP port (for tests and benches that run side by side), below the
+    kernel's ephemeral range. A port the kernel hands out for port 0 comes from that range, and
+    between its release here and a listener binding it, another process's outgoing connection can
+    take it as its local end: a test's agent then failed to listen (seen once in a full test run).
+    Ports are tried in turn from an offset set by the process id, never the same one twice in a
+    process, so two calls before either port is bound do not collide either."""
+    global _next_port
+    lo, hi = _PORTS
+    for _ in range(hi - lo):
+        port, _next_port = _next_port, lo + (_next_port + 1 - lo) % (hi - lo)
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
+    raise OSError(f"no free loopback port in {lo}–{hi - 1}")
+
+
+def _port_range() -> tuple[int, int]:
+    """[lo, hi): the 12 000 ports below the kernel's ephemeral range (Linux's default 32768–60999)."""
+    try:
+        with open("/proc/sys/net/ipv4/ip_local_port_range") as f:
+            first = int(f.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        first = 32768
+    return max(1024, first - 12_000), first
+
+
+_PORTS = _port_range()
+_next_port = _PORTS[0] + (os.getpid() * 7919) % (_PORTS[1] - _PORTS[0])

@@ -20,18 +20,13 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 from conftest import Collector, launched, wait_for
 from helpers_recording import FOXGLOVE_SCHEMAS
+from sojourn.core import bus
 from sojourn.plugins.foxglove_bridge.robot_model import scene_update
 from sojourn.schemas import PoseStamped
 
 URDF = Path(__file__).resolve().parents[1] / "plugins" / "sim" / "rover.urdf"
 
 websockets = pytest.importorskip("websockets")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 LAUNCH = """
@@ -83,7 +78,7 @@ async def _session(url: str, namespace: str) -> dict:
 
 
 def test_a_websocket_client_sees_subscribes_decodes_and_publishes_a_goal(tmp_path, namespace, port):
-    ws_port = _free_port()
+    ws_port = bus.free_port()
     body = LAUNCH.replace("WSPORT", str(ws_port)).replace("URDF", json.dumps(str(URDF)))
     with launched(tmp_path, namespace, port, body, "scanner", "foxglove") as run:
         goals = Collector(run.session, f"{namespace}/goal", PoseStamped)
@@ -132,7 +127,7 @@ async def _advertised(url: str) -> dict:
 def test_sojourn_foxglove_serves_a_running_graph_on_loopback(tmp_path, namespace, port):
     from conftest import start, stop_launcher
 
-    ws_port = _free_port()
+    ws_port = bus.free_port()
     body = "plugins:\n  - name: scanner\n    plugin: synthetic_scan\n"
     with launched(tmp_path, namespace, port, body, "scanner"):
         bridge = start("foxglove", "--port", str(ws_port), "--connect", f"tcp/127.0.0.1:{port}", "-n", namespace,

@@ -308,6 +308,26 @@ def test_list_plugins_shows_descriptions():
     assert "Buffers transforms" in lines["tf"]
 
 
+def test_free_ports_lie_below_the_ephemeral_range_and_do_not_repeat():
+    # A port from the kernel's ephemeral range can be taken by another process's outgoing
+    # connection before a test's listener binds it; two calls before a bind must not collide.
+    import socket
+    from pathlib import Path
+
+    from sojourn.core import bus
+
+    lo = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    taken = socket.socket()
+    first = bus.free_port()
+    taken.bind(("127.0.0.1", first + 1))              # the next in turn is busy: skipped
+    try:
+        ports = [first] + [bus.free_port() for _ in range(20)]
+    finally:
+        taken.close()
+    assert len(set(ports)) == len(ports) and first + 1 not in ports
+    assert all(lo - 12_000 <= p < lo for p in ports), ports
+
+
 def test_port_zero_and_nothing_listens_beyond_loopback(tmp_path, namespace):
     f = run_file(tmp_path, namespace, 0, f"""
         plugins:
