@@ -209,7 +209,8 @@ def free_port() -> int:
     """A currently free loopback TCP port (for tests and benches that run side by side), below the
     kernel's ephemeral range. A port the kernel hands out for port 0 comes from that range, and
     between its release here and a listener binding it, another process's outgoing connection can
-    take it as its local end: a test's agent then failed to listen (seen once in a full test run).
+    take it as its local end, and the listener cannot bind (one way a test's agent never comes up,
+    as one did once in a full test run).
     Ports are tried in turn from an offset set by the process id, never the same one twice in a
     process, so two calls before either port is bound do not collide either."""
     global _next_port
