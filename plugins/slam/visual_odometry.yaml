@@ -4,8 +4,8 @@
 # with it (`--odometry-config`).
 #
 # By default a matched scan's step goes into the pose graph as the match alone: the wheels' heading
-# drifts with their slip in one direction (on the figure-eight −0.06°/s on average, 5 m off at the
-# end), and a factor that treats that drift as noise drags every match with it (LiDAR + odometer
+# drifts with their slip in one direction (on the figure-eight −0.06°/s on average, 18° over the
+# drive: bench/odometry_errors.py), and a factor that treats that drift as noise drags every match with it (LiDAR + odometer
 # 0.057 → 2.18 m over the five seeds). A visual odometry's errors over a step are a few hundredths of
 # a degree and do not add up so (0.065° rms per second against the truth, mean −0.007°), so its
 # step goes in beside the match's, weighed by `pose_graph.odometry_*_sigma` against the match's own
