@@ -23,6 +23,7 @@ import sojourn.core  # noqa: F401  (numpy's and OpenCV's SIMD kernels pinned bef
 import numpy as np
 
 from sojourn.core.recording import read_messages
+from sojourn.plugins.evaluator.metrics import _wrap as wrap
 from sojourn.plugins.slam.sources import planar_pose
 
 
@@ -34,10 +35,6 @@ def samples(path: str, keys: list[str]) -> dict[str, np.ndarray]:
         yaw_var = float(np.asarray(cov).reshape(6, 6)[5, 5]) if cov is not None and np.asarray(cov).size == 36 else math.nan
         rows[key].append((msg.header.stamp, *planar_pose(msg), yaw_var))
     return {k: np.array(v).reshape(-1, 5) for k, v in rows.items()}
-
-
-def wrap(a: np.ndarray) -> np.ndarray:
-    return np.remainder(a + math.pi, 2 * math.pi) - math.pi
 
 
 def heading_errors(odom: np.ndarray, truth: np.ndarray, step_s: float) -> dict:

@@ -218,13 +218,10 @@ class Slam2D:
             # matched; an odometry better than the matches over a step goes in beside them.
             if cov is not None:
                 self.graph.add_between(prev, i, step, _in_frame(cov, local[2]))
-                if delta is not None and c.pose_graph.odometry_beside_matches:
-                    scaled = self.odometry_scale.scaled(delta)
-                    self.graph.add_between(prev, i, scaled, self.graph.odometry_covariance(scaled))
-            elif delta is not None:
+            if delta is not None and (cov is None or c.pose_graph.odometry_beside_matches):
                 delta = self.odometry_scale.scaled(delta)
                 self.graph.add_between(prev, i, delta, self.graph.odometry_covariance(delta))
-            else:                                      # neither matched nor measured: keep the chain
+            elif cov is None:                          # neither matched nor measured: keep the chain
                 self.graph.add_between(prev, i, step, np.diag([1.0, 1.0, 0.5]) ** 2)
                 self.stats.odometry_gaps += 1
         self.graph.update()
