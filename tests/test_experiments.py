@@ -192,3 +192,36 @@ def test_the_seeds_drive_takes_the_launch_files_param_overrides(tmp_path, port):
     bad = sojourn("experiment", "table", "--seeds", "1", "-o", str(tmp_path / "bad"), "--launch", str(launch),
                   "--for", "3", "--launch-set", "nobody.period_s=1", timeout=120)
     assert bad.returncode == 1 and "nobody.period_s" in (tmp_path / "bad" / "seed_0" / "launch.log").read_text()
+
+
+def test_the_rgbd_scans_can_be_made_again_from_the_recorded_clouds(tmp_path):
+    """A recording from before a change to pointcloud_to_scan: its recorded rgbd_scan (a face 5 m
+    ahead) is what the table takes, unless asked to make the scans again from its clouds (the face
+    is 3 m ahead there); without clouds that is an error naming the topic."""
+    from sojourn.schemas import PointCloud
+
+    rng = np.random.default_rng(0)
+    path = tmp_path / "old.mcap"
+    with McapRecorder(path) as rec:
+        rec.write("r/tf_static", TFMessage(transforms=[to_msg("base_link", "laser", 0, RigidTransform.identity())]), 0)
+        for i in range(5):
+            stamp = (i + 1) * NS
+            pose = (0.1 * i, 0.0, 0.0)
+            rec.write("r/ground_truth", odometry_msg(stamp, "world", pose), stamp)
+            rec.write("r/odom", odometry_msg(stamp, "odom", pose), stamp)
+            rec.write("r/scan", scan_msg(stamp, "laser", WIDE, np.full(len(WIDE), 4.0), 8.0), stamp)
+            rec.write("r/rgbd_scan", scan_msg(stamp, "base_link", NARROW, np.full(len(NARROW), 5.0), 6.0), stamp)
+            face = np.column_stack([np.full(4000, 3.0), rng.uniform(-1, 1, 4000), rng.uniform(0.1, 0.4, 4000)])
+            rec.write("r/points", PointCloud(header=Header(stamp=stamp, frame_id="base_link"),
+                                             points=face.astype(np.float32)), stamp)
+
+    def hits(streams):
+        return np.vstack([s.hits for _, s in streams.scans["rgbd"]])
+
+    assert np.median(np.hypot(*hits(derive(path)).T)) == pytest.approx(5.0, abs=0.01)     # 5 m on every beam
+    again = derive(path, rgbd_from_clouds=True)
+    assert len(again.scans["rgbd"]) == 5 and np.median(hits(again)[:, 0]) == pytest.approx(3.0, abs=0.03)
+    with pytest.raises(ValueError, match="no r/points"):
+        derive(write_corridor(tmp_path / "no_clouds.mcap"), rgbd_from_clouds=True)
+    r = sojourn("experiment", "table", str(tmp_path / "no_clouds.mcap"), "--rgbd-from-clouds", "-o", str(tmp_path / "o"))
+    assert r.returncode == 1 and "no r/points" in r.stdout

@@ -197,7 +197,8 @@ def test_random_sample_keeps_the_fraction_and_grid_average_one_mean_per_cell():
 
 
 def test_projection_takes_the_nearest_point_per_bearing_and_leaves_out_of_range_points():
-    cfg = ScanConfig(angle_min_deg=-10, angle_max_deg=10, angle_increment_deg=1, range_min=0.5, range_max=5)
+    cfg = ScanConfig(angle_min_deg=-10, angle_max_deg=10, angle_increment_deg=1, range_min=0.5, range_max=5,
+                     reduce="nearest")
     pts = np.array([[2, 0, 0.1], [3, 0, 0.3], [0.3, 0, 0.1],                       # nearest of beam 10 is 2 m
                     [4 * math.cos(math.radians(5)), 4 * math.sin(math.radians(5)), 0.2],   # beam 15
                     [6, 0.1, 0.2], [1, 1, 0.2]], np.float32)                        # too far; outside the fov
@@ -207,7 +208,10 @@ def test_projection_takes_the_nearest_point_per_bearing_and_leaves_out_of_range_
 
 
 def test_projection_can_read_a_percentile_of_each_beams_points():
-    nearest = ScanConfig(angle_min_deg=-10, angle_max_deg=10, angle_increment_deg=1, range_min=0.5, range_max=5)
+    nearest = ScanConfig(angle_min_deg=-10, angle_max_deg=10, angle_increment_deg=1, range_min=0.5, range_max=5,
+                         reduce="nearest")
+    assert project(np.array([[x, 0, 0.2] for x in (1.4, 1.0, 1.2, 1.3, 1.1)], np.float32),
+                   nearest.model_copy(update={"reduce": "percentile", "percentile": 50.0}))[10] == pytest.approx(1.2)
     lower = nearest.model_copy(update={"reduce": "percentile", "percentile": 25.0})
     ahead = np.array([[x, 0, 0.2] for x in (1.4, 1.0, 1.2, 1.3, 1.1)], np.float32)   # five points on beam 10
     side = np.array([[3 * math.cos(math.radians(5)), 3 * math.sin(math.radians(5)), 0.2]], np.float32)  # one, beam 15
@@ -219,6 +223,30 @@ def test_projection_can_read_a_percentile_of_each_beams_points():
     assert np.all(np.isposinf(project(pts[:0], lower)))
     with pytest.raises(ValidationError):
         ScanConfig(reduce="mean")
+
+
+def test_the_default_stages_read_a_far_noisy_face_where_it_is_and_the_thesiss_read_it_nearer():
+    """A face 8 m ahead seen with a D435's depth noise (σ = 0.0025 z², 16 cm there): every point
+    through the grid and the median per beam (the defaults) put it where it is; the thesis's random
+    5 % and nearest point put it ~40 cm nearer, and nearer still the more points there are — the
+    bias that made a rock seem to recede as the rover approached it."""
+    rng = np.random.default_rng(3)
+    face = wall(rng, 8.0, 0.0, width=1.0, n=60_000)
+    sigma = 0.0025 * 8.0 ** 2
+    face[:, 0] += rng.normal(0.0, sigma, len(face))       # along the camera's rays, nearly x here
+    cloud = on_ground(face, RigidTransform.identity())
+    assert P.downsample.random_fraction == 1.0 and P.scan.reduce == "percentile" and P.scan.percentile == 50
+    ranges, _ = stages(cloud)
+    on_face = np.isfinite(ranges)
+    assert on_face.sum() >= 20
+    assert np.median(ranges[on_face]) == pytest.approx(8.0, abs=0.03)
+    thesis = P.model_copy(update={"downsample": P.downsample.model_copy(update={"random_fraction": 0.05}),
+                                  "scan": P.scan.model_copy(update={"reduce": "nearest"})})
+    thesis_ranges, _ = stages(cloud, thesis)
+    assert np.median(thesis_ranges[np.isfinite(thesis_ranges)]) < 8.0 - 1.5 * sigma
+    every_nearest = thesis.model_copy(update={"downsample": P.downsample})
+    nearer_still, _ = stages(cloud, every_nearest)
+    assert np.median(nearer_still[np.isfinite(nearer_still)]) < np.median(thesis_ranges[np.isfinite(thesis_ranges)])
 
 
 def test_transform_to_base_link_matches_the_rigid_transform():

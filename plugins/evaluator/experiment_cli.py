@@ -59,6 +59,9 @@ def _common(p) -> None:
                    help="SLAM settings file (the slam plugin's `slam` params) or a shipped preset by name (indoor, "
                    "visual_odometry); repeatable, a later file's settings over an earlier's")
     p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="override one SLAM setting")
+    p.add_argument("--rgbd-from-clouds", action="store_true",
+                   help="make the RGB-D scans again from the recorded depth clouds with today's pointcloud_to_scan "
+                   "defaults, instead of taking the recorded rgbd_scan (a recording made before a change to them)")
     p.add_argument("--odometry-config", action="append", default=[], metavar="ODOM=YAML",
                    help="SLAM settings for the runs on one odometry (wheel, visual), over --config and under "
                    f"--set (repeatable; default: {', '.join(f'{k}={v}' for k, v in ODOMETRY_CONFIGS.items())}, "
@@ -91,7 +94,7 @@ def _setup(a, recording: str, out: str | Path):
     per_odometry = {odom: load_config([*a.config, file], a.set) for odom, file in _odometry_configs(a).items()}
     t = time.monotonic()
     _say(f"reading {recording} (every input is derived in one pass)")
-    streams = derive(recording, config, progress=_say)
+    streams = derive(recording, config, progress=_say, rgbd_from_clouds=a.rgbd_from_clouds)
     for note in streams.notes:
         _say(note)
     _say(f"inputs ready in {time.monotonic() - t:.0f} s")

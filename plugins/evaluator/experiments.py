@@ -51,9 +51,11 @@ def planar_trajectory(track: PoseTrack, name: str) -> Trajectory:
 # -- deriving the inputs -------------------------------------------------------------------------
 
 def derive(path: str | Path, config: SlamConfig | None = None, namespace: str | None = None,
-           progress: Callable[[str], None] | None = None) -> Streams:
+           progress: Callable[[str], None] | None = None, rgbd_from_clouds: bool = False) -> Streams:
     """One pass over a figure-eight recording (keys under ``namespace``, default: the one of its
-    ground_truth key)."""
+    ground_truth key). The RGB-D scans are the recorded ``rgbd_scan`` where there is one, unless
+    ``rgbd_from_clouds``: then they are made again from the recorded clouds by today's
+    ``pointcloud_to_scan`` (what a drive now would record, without driving it again)."""
     from sojourn.core.recording import read_messages
     from sojourn.core.tf import insert
     from sojourn.core.tf_buffer import TransformBuffer
@@ -70,7 +72,11 @@ def derive(path: str | Path, config: SlamConfig | None = None, namespace: str | 
                                               "tf_static", "rgbd_scan", "stereo/odom")}
     # What a live run made (launch/mission.yaml records it) is taken as it is; otherwise it is
     # made here from the raw clouds and images.
-    if keys["rgbd_scan"] in topics:
+    if rgbd_from_clouds:
+        if keys["points"] not in topics:
+            raise ValueError(f"{path}: no {keys['points']}: the RGB-D scans cannot be made again without the clouds")
+        del keys["rgbd_scan"]
+    elif keys["rgbd_scan"] in topics:
         del keys["points"]
     if keys["stereo/odom"] in topics:
         for k in ("left/image_raw", "right/image_raw", "left/camera_info", "right/camera_info"):
@@ -104,7 +110,7 @@ def derive(path: str | Path, config: SlamConfig | None = None, namespace: str | 
             lidar.append((stamp, in_base(msg)))
         elif key == keys.get("points"):
             rgbd.add(stamp, msg, buffer)
-        elif key == keys["rgbd_scan"]:
+        elif key == keys.get("rgbd_scan"):
             recorded_rgbd.append((stamp, in_base(msg)))
         elif key == keys["stereo/odom"]:
             recorded_visual.append((stamp, *planar_pose(msg)))

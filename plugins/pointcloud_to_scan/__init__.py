@@ -6,8 +6,14 @@ Each stage is one module with one config, applied in this order by ``PointCloudT
 
 1. ``ground``: RANSAC plane fit, bounded inlier distance and normal-to-up angle (§4.5.1);
 2. ``roi``: a box in base_link, by default Table 4.1's x 0–20, y ±20, z 0.05–0.5 m (§4.5.2);
-3. ``downsample``: random 5 %, then the mean per 5 cm grid cell (§4.5.3);
-4. ``projection``: x–y only, the nearest point per bearing (§4.6).
+3. ``downsample``: the mean per 5 cm grid cell (§4.5.3; the thesis first kept a random 5 %);
+4. ``projection``: x–y only, the median range per bearing (§4.6; the thesis took the nearest).
+
+Where this departs from the thesis it is measured (docs/results.md, "The depth cloud's scan"): a
+random 5 % changes from frame to frame which points a beam sees, and the nearest of a beam's noisy
+points lies in front of the surface by more the farther it is, so both made the RGB-D scans
+disagree with each other; the thesis's stages stay one setting away (``downsample.random_fraction:
+0.05``, ``scan.reduce: nearest``).
 
 The scan is in ``base_frame`` (base_link) at the cloud's stamp: beam bearings are about base_link's
 z axis from its origin, so a consumer needs no sensor frame of its own.

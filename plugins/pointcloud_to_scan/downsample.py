@@ -1,8 +1,13 @@
-"""Stage 3: down-sampling (thesis §4.5.3): a random fraction of the points, then one point per
-grid cell, the mean of the points in it (MATLAB's ``pcdownsample`` 'random' then 'gridAverage').
+"""Stage 3: down-sampling (thesis §4.5.3): optionally a random fraction of the points, then one
+point per grid cell, the mean of the points in it (MATLAB's ``pcdownsample`` 'random' then
+'gridAverage').
 
-Random sampling is cheap and cuts the count by a fixed factor; grid averaging then evens the
-density out (near surfaces are seen by many more pixels than far ones) and smooths depth noise.
+Grid averaging evens the density out (near surfaces are seen by many more pixels than far ones)
+and smooths depth noise. The thesis first kept a random 5 % to save MATLAB's time; here every point
+goes to the grid by default: a random draw changes from frame to frame which points fill a cell, so
+consecutive scans of the same rock disagree by more than the depth noise (with 5 % the RGB-D +
+odometer row was 0.275 m over ten seeds, with every point 0.204 m, docs/results.md), and averaging
+all of a 153 000-point cloud costs about 13 ms more per cloud.
 """
 
 from __future__ import annotations
@@ -16,8 +21,9 @@ from pydantic import BaseModel, ConfigDict, Field
 class DownsampleConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    random_fraction: float = Field(0.05, gt=0, le=1, description="fraction of the points kept at random "
-                                   "(1: all); at least one point is kept of a non-empty cloud")
+    random_fraction: float = Field(1.0, gt=0, le=1, description="fraction of the points kept at random "
+                                   "before the grid (1: all; the thesis's 0.05); at least one point is kept of "
+                                   "a non-empty cloud")
     grid_cell_m: float = Field(0.05, ge=0, description="edge of the averaging grid's cubic cells, m "
                                "(0: no grid averaging)")
     seed: int = Field(0, description="seed of the random sampling: the same seed keeps the same points")

@@ -1,16 +1,16 @@
 """Stage 4: the two-dimensional scan (thesis §4.6): the points projected onto base_link's x–y plane
 and resampled to bearings, so that the result is a LaserScan like the LiDAR's.
 
-Beam i points at ``angle_min + i · angle_increment`` and reads the range of the nearest point whose
-bearing rounds to it: the nearest is what a planar range sensor would see (the thesis's projection,
-and ROS's pointcloud_to_laserscan). A beam with no point reads +inf (no return, as the LiDAR's do).
-Points nearer than ``range_min`` or farther than ``range_max`` are left out, not reported as
--inf/+inf: the camera cannot tell "too near".
-
-With ``reduce: percentile`` a beam reads a low percentile of its points' ranges instead. Depth
-noise grows with distance (a D435's σ ≈ 0.0025 z²), and the nearest of several noisy points lies
-in front of the surface by more the farther the surface is, so with the nearest point a rock seems
-to recede as the rover approaches it; a percentile is less biased (docs/results.md measures both).
+Beam i points at ``angle_min + i · angle_increment`` and reads a percentile of the ranges of the
+points whose bearing rounds to it, by default the median. The thesis (and ROS's
+pointcloud_to_laserscan) reads the nearest point (``reduce: nearest``), what a planar range sensor
+would see; but a depth camera's noise grows with distance (a D435's σ ≈ 0.0025 z², 16 cm at 8 m),
+and the nearest of several noisy points lies in front of the surface by more the farther the
+surface is and the more points there are, so with the nearest point a rock seems to recede as the
+rover approaches it and the matched chain comes out short (with every point, 3.9 % over the
+figure-eight with a perfect prior; the median 0.3 %, docs/results.md). A beam with no point reads
++inf (no return, as the LiDAR's do). Points nearer than ``range_min`` or farther than
+``range_max`` are left out, not reported as -inf/+inf: the camera cannot tell "too near".
 """
 
 from __future__ import annotations
@@ -35,10 +35,11 @@ class ScanConfig(BaseModel):
                                        "at 11 m spans 0.25°)")
     range_min: float = Field(0.1, ge=0, description="m; nearer points are left out")
     range_max: float = Field(20.0, gt=0, description="m; farther points are left out (the ROI's 20 m)")
-    reduce: Literal["nearest", "percentile"] = Field("nearest", description="what a beam reads of the points "
-                                                      "on it: the nearest (the thesis's) or a percentile of "
-                                                      "their ranges (less biased by depth noise)")
-    percentile: float = Field(25.0, ge=0, le=100, description="reduce: percentile: the beam reads the point at "
+    reduce: Literal["nearest", "percentile"] = Field("percentile", description="what a beam reads of the "
+                                                      "points on it: a percentile of their ranges (by default "
+                                                      "the median: unbiased by the depth noise) or the nearest "
+                                                      "(the thesis's)")
+    percentile: float = Field(50.0, ge=0, le=100, description="reduce: percentile: the beam reads the point at "
                               "rank ⌊percentile/100 · (n − 1)⌋ of its n points sorted by range (0 = the nearest)")
 
     @model_validator(mode="after")
