@@ -5,6 +5,7 @@ relief under its wheels; ``sojourn.plugins.pointcloud_to_scan.rendered``).
 
     .venv/bin/python bench/pointcloud_to_scan.py               # 6 poses × 20 repeats, ~30 s
     .venv/bin/python bench/pointcloud_to_scan.py --quick       # 2 poses × 3 repeats
+    .venv/bin/python bench/pointcloud_to_scan.py --thesis      # the thesis's stages (random 5 %, nearest)
 
 Baselines measured in the same run: rendering the frame (the depth camera's own cost, open3d on
 every core) and decoding the cloud's message (what the plugin pays to receive it). The stages run
@@ -67,15 +68,21 @@ def main() -> None:
     ap.add_argument("--poses", type=int, default=6)
     ap.add_argument("--repeat", type=int, default=20)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--thesis", action="store_true", help="the thesis's stages (a random 5 %% before the grid, the "
+                    "nearest point per beam) instead of the defaults")
     a = ap.parse_args()
     if a.quick:
         a.poses, a.repeat = 2, 3
     field = RockField()
     cam, renderer = field.camera, field.renderer
     p = PointCloudToScan.Params()
+    if a.thesis:
+        p = p.model_copy(update={"downsample": p.downsample.model_copy(update={"random_fraction": 0.05}),
+                                 "scan": p.scan.model_copy(update={"reduce": "nearest"})})
     base_from_optical = renderer.base_from_optical
 
-    print(f"pointcloud_to_scan, depth camera {cam.width}x{cam.height}, hfov {cam.hfov_deg}°, noise_k {cam.noise_k}; "
+    print(f"pointcloud_to_scan{' (the thesis stages)' if a.thesis else ''}, depth camera {cam.width}x{cam.height}, "
+          f"hfov {cam.hfov_deg}°, noise_k {cam.noise_k}; "
           f"median of {a.repeat} runs per pose, ms")
     stages = ["transform", "ground", "roi", "random", "grid", "project"]
     head = f"{'pose':14} {'render':>7} {'decode':>7} " + " ".join(f"{s:>9}" for s in stages) + f" {'total':>7} {'cpu':>6}"

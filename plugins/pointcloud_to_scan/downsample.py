@@ -7,7 +7,8 @@ and smooths depth noise. The thesis first kept a random 5 % to save MATLAB's tim
 goes to the grid by default: a random draw changes from frame to frame which points fill a cell, so
 consecutive scans of the same rock disagree by more than the depth noise (with 5 % the RGB-D +
 odometer row was 0.275 m over ten seeds, with every point 0.204 m, docs/results.md), and averaging
-all of a 153 000-point cloud costs about 13 ms more per cloud.
+the grid over the ~10 000 points a cloud keeps after the ROI costs about 4 ms more per
+cloud (bench/pointcloud_to_scan.py).
 """
 
 from __future__ import annotations
@@ -42,7 +43,12 @@ def grid_average(points: np.ndarray, cell_m: float) -> np.ndarray:
     if cell_m <= 0 or len(points) == 0:
         return points
     cells = np.floor(points / cell_m).astype(np.int64)
-    _, cell_of, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+    # One integer per cell, ordered as the cells' (x, y, z) rows would sort: np.unique over rows
+    # (axis=0) cost 10–35 ms on a cloud's 10 000 points, over one key a tenth of that.
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    key = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+    _, cell_of, counts = np.unique(key, return_inverse=True, return_counts=True)
     sums = np.zeros((len(counts), 3))
     np.add.at(sums, cell_of.ravel(), points)
     return (sums / counts[:, None]).astype(points.dtype)
