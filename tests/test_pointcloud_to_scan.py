@@ -192,6 +192,17 @@ def test_random_sample_keeps_the_fraction_and_grid_average_one_mean_per_cell():
     cluster = np.vstack([a + rng.uniform(0, 0.03, (50, 3)), b + rng.uniform(0, 0.01, (20, 3))]).astype(np.float32)
     means = grid_average(cluster, 0.05)
     assert len(means) == 2
+    # The cells' means in the order of their (x, y, z) rows, whether numbered by one key or, for a
+    # cloud too vast for that (1 µm cells over 2 km), compared row by row.
+    def by_rows(points, cell):
+        _, inverse = np.unique(np.floor(points / cell), axis=0, return_inverse=True)
+        inverse = inverse.ravel()
+        return np.array([points[inverse == k].mean(0) for k in range(inverse.max() + 1)])
+
+    spread = rng.uniform(-3, 3, (2000, 3))
+    assert np.allclose(grid_average(spread, 0.5), by_rows(spread, 0.5), atol=1e-12)
+    far = np.vstack([spread[:50], [[2000.0, 2000.0, 2000.0]]])
+    assert np.allclose(grid_average(far, 1e-6), by_rows(far, 1e-6), atol=1e-9)
     assert np.allclose(sorted(means.tolist()), sorted([cluster[:50].mean(0).tolist(), cluster[50:].mean(0).tolist()]),
                        atol=1e-6)
 

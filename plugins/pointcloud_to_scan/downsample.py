@@ -44,11 +44,14 @@ def grid_average(points: np.ndarray, cell_m: float) -> np.ndarray:
         return points
     cells = np.floor(points / cell_m).astype(np.int64)
     # One integer per cell, ordered as the cells' (x, y, z) rows would sort: np.unique over rows
-    # (axis=0) cost 10–35 ms on a cloud's 10 000 points, over one key a tenth of that.
+    # (axis=0) cost 11–38 ms on a cloud's 10 000 points, over one key a tenth of that.
     cells -= cells.min(axis=0)
     span = cells.max(axis=0) + 1
-    key = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
-    _, cell_of, counts = np.unique(key, return_inverse=True, return_counts=True)
+    if float(span[0]) * float(span[1]) * float(span[2]) < 2.0 ** 62:
+        key = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+        _, cell_of, counts = np.unique(key, return_inverse=True, return_counts=True)
+    else:                       # cells too many to number in 64 bits (a vast cloud, tiny cells)
+        _, cell_of, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
     sums = np.zeros((len(counts), 3))
     np.add.at(sums, cell_of.ravel(), points)
     return (sums / counts[:, None]).astype(points.dtype)

@@ -35,7 +35,9 @@ def stage_clouds(points: np.ndarray, base_from_optical, p) -> list[tuple[str, np
     random = random_sample(roi, p.downsample.random_fraction, sample_rng)
     grid = grid_average(random, p.downsample.grid_cell_m)
     return [("point cloud from the camera (Fig. 4.4)", base), ("ground plane removed (Fig. 4.6)", no_ground),
-            ("inside the ROI (Fig. 4.7)", roi), (f"random {p.downsample.random_fraction:.0%}", random),
+            ("inside the ROI (Fig. 4.7)", roi),
+            (f"random {p.downsample.random_fraction:.0%}"
+             + (" (every point; the thesis kept 5 %)" if p.downsample.random_fraction >= 1 else ""), random),
             (f"{p.downsample.grid_cell_m * 100:.0f} cm grid average (Fig. 4.8)", grid)]
 
 
