@@ -50,7 +50,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("recording")
     ap.add_argument("--seeds", default="0,1,2", help="depth noise seeds (the camera's default is 0)")
-    ap.add_argument("--reduce", default="percentile:50,nearest,percentile:25", help="projections to compare")
+    ap.add_argument("--reduce", default="percentile:50,nearest,percentile:25", help="projections to compare: KIND[:PERCENTILE][@FRACTION], @ a random fraction before the grid")
     ap.add_argument("--world", default=None, help="world YAML (default: the depth camera's default)")
     a = ap.parse_args()
     streams = derive(a.recording)
