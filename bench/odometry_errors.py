@@ -31,8 +31,8 @@ def samples(path: str, keys: list[str]) -> dict[str, np.ndarray]:
     """Per key: rows of (stamp ns, x, y, θ, reported yaw variance)."""
     rows: dict[str, list] = {k: [] for k in keys}
     for key, _, _, msg in read_messages(path, topics=keys):
-        cov = getattr(msg.pose, "covariance", None)
-        yaw_var = float(np.asarray(cov).reshape(6, 6)[5, 5]) if cov is not None and np.asarray(cov).size == 36 else math.nan
+        cov = np.asarray(getattr(msg.pose, "covariance", ()), dtype=float)
+        yaw_var = float(cov.reshape(6, 6)[5, 5]) if cov.size == 36 else math.nan
         rows[key].append((msg.header.stamp, *planar_pose(msg), yaw_var))
     return {k: np.array(v).reshape(-1, 5) for k, v in rows.items()}
 

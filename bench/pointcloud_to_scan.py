@@ -34,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sojourn.core import codec  # noqa: E402
 from sojourn.core.transforms import RigidTransform, rpy_from_quat  # noqa: E402
-from sojourn.plugins.pointcloud_to_scan import PointCloudToScan, finite, transform  # noqa: E402
+from sojourn.plugins.pointcloud_to_scan import PointCloudToScan, finite, thesis_stages, transform  # noqa: E402
 from sojourn.plugins.pointcloud_to_scan.downsample import grid_average, random_sample  # noqa: E402
 from sojourn.plugins.pointcloud_to_scan.ground import remove_ground  # noqa: E402
 from sojourn.plugins.pointcloud_to_scan.projection import project  # noqa: E402
@@ -77,8 +77,7 @@ def main() -> None:
     cam, renderer = field.camera, field.renderer
     p = PointCloudToScan.Params()
     if a.thesis:
-        p = p.model_copy(update={"downsample": p.downsample.model_copy(update={"random_fraction": 0.05}),
-                                 "scan": p.scan.model_copy(update={"reduce": "nearest"})})
+        p = thesis_stages(p)
     base_from_optical = renderer.base_from_optical
 
     print(f"pointcloud_to_scan{' (the thesis stages)' if a.thesis else ''}, depth camera {cam.width}x{cam.height}, "

@@ -23,13 +23,12 @@ import numpy as np
 
 from sojourn.core.transforms import RigidTransform
 from sojourn.plugins.depth_camera import DepthCamera, DepthRenderer
-from sojourn.plugins.evaluator.experiment_cli import ODOMETRY_CONFIGS
+from sojourn.plugins.evaluator.experiment_cli import odometry_settings
 from sojourn.plugins.evaluator.experiments import ODOM_NAMES, derive, slam_on
 from sojourn.plugins.evaluator.metrics import evaluate
 from sojourn.plugins.mars_world.world import build_meshes, load_world, raycasting_scene
 from sojourn.plugins.pointcloud_to_scan import PointCloudToScan, obstacle_points
 from sojourn.plugins.pointcloud_to_scan.projection import project, to_scan
-from sojourn.plugins.slam.cli import load_config
 from sojourn.plugins.slam.scan import Scan
 from sojourn.plugins.slam.slam import SlamConfig
 from sojourn.schemas import Header
@@ -56,7 +55,7 @@ def main() -> int:
     streams = derive(a.recording)
     truth, config = streams.truth, SlamConfig()
     # Each odometry's runs with the settings the experiment table gives them (the visual odometry's preset).
-    per_odometry = {odom: load_config([file], []) for odom, file in ODOMETRY_CONFIGS.items()}
+    per_odometry = odometry_settings([], [])
     base = PointCloudToScan.Params()
     # Validated, so that a misspelt projection is an error, not a silent percentile.
     variants = {name: (type(base.scan).model_validate({**base.scan.model_dump(), **u}),

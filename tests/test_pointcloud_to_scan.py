@@ -16,7 +16,7 @@ from sojourn.core import codec
 from sojourn.core.tf import TfBroadcaster, to_msg
 from sojourn.core.transforms import RigidTransform, quat_from_rpy
 from sojourn.plugins.depth_camera import OPTICAL_FROM_LINK, mount_transform
-from sojourn.plugins.pointcloud_to_scan import PointCloudToScan, finite, transform
+from sojourn.plugins.pointcloud_to_scan import PointCloudToScan, finite, thesis_stages, transform
 from sojourn.plugins.pointcloud_to_scan.downsample import grid_average, random_sample
 from sojourn.plugins.pointcloud_to_scan.ground import GroundConfig, fit_ground, remove_ground
 from sojourn.plugins.pointcloud_to_scan.projection import ScanConfig, project
@@ -251,8 +251,7 @@ def test_the_default_stages_read_a_far_noisy_face_where_it_is_and_the_thesiss_re
     on_face = np.isfinite(ranges)
     assert on_face.sum() >= 20
     assert np.median(ranges[on_face]) == pytest.approx(8.0, abs=0.03)
-    thesis = P.model_copy(update={"downsample": P.downsample.model_copy(update={"random_fraction": 0.05}),
-                                  "scan": P.scan.model_copy(update={"reduce": "nearest"})})
+    thesis = thesis_stages(P)
     thesis_ranges, _ = stages(cloud, thesis)
     assert np.median(thesis_ranges[np.isfinite(thesis_ranges)]) < 8.0 - 1.5 * sigma
     every_nearest = thesis.model_copy(update={"downsample": P.downsample})

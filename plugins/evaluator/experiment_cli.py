@@ -72,6 +72,15 @@ def _common(p) -> None:
 ODOMETRY_CONFIGS = {"visual": "visual_odometry"}
 
 
+def odometry_settings(config_files: list[str], sets: list[str], chosen: dict[str, str] | None = None) -> dict:
+    """Each odometry's SLAM settings: its file (``chosen``, default ODOMETRY_CONFIGS) over
+    ``config_files``, under ``sets`` — what the table's and the sweep's runs on it take."""
+    from sojourn.plugins.slam.cli import load_config
+
+    return {odom: load_config([*config_files, file], sets)
+            for odom, file in (ODOMETRY_CONFIGS if chosen is None else chosen).items()}
+
+
 def _odometry_configs(a) -> dict[str, str]:
     chosen = dict(ODOMETRY_CONFIGS)
     for one in a.odometry_config:
@@ -91,7 +100,7 @@ def _setup(a, recording: str, out: str | Path):
     from sojourn.plugins.slam.cli import load_config
 
     config = load_config(a.config, a.set)
-    per_odometry = {odom: load_config([*a.config, file], a.set) for odom, file in _odometry_configs(a).items()}
+    per_odometry = odometry_settings(a.config, a.set, _odometry_configs(a))
     t = time.monotonic()
     _say(f"reading {recording} (every input is derived in one pass)")
     streams = derive(recording, config, progress=_say, rgbd_from_clouds=a.rgbd_from_clouds)

@@ -50,6 +50,13 @@ def transform(points: np.ndarray, target_from_source: RigidTransform) -> np.ndar
     return points @ m[:3, :3].T + m[:3, 3]
 
 
+def thesis_stages(p: "PointCloudToScan.Params") -> "PointCloudToScan.Params":
+    """``p`` with the thesis's down-sampling and projection: a random 5 % before the grid, the
+    nearest point per beam (§4.5.3, §4.6)."""
+    return p.model_copy(update={"downsample": p.downsample.model_copy(update={"random_fraction": 0.05}),
+                                "scan": p.scan.model_copy(update={"reduce": "nearest"})})
+
+
 def obstacle_points(points: np.ndarray, base_from_cloud: RigidTransform, p: "PointCloudToScan.Params",
                   ground_rng: np.random.Generator, sample_rng: np.random.Generator) -> np.ndarray:
     """The stages, top to bottom: the cloud (its own frame) → the obstacle points in base_frame
